@@ -1,0 +1,171 @@
+"""The one entry point: ``groundstation COMMAND …``.
+
+Exit codes: 0 success; 1 unexpected error; 2 bad usage or input; 3 no connection / link lost;
+4 pre-flight check refused; 5 flight failed; 130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+import time
+
+from . import __version__
+from .errors import GroundstationError, UsageError
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be 1 or more")
+    return value
+
+
+def _port(text: str) -> int:
+    value = _positive_int(text)
+    if value > 65535:
+        raise argparse.ArgumentTypeError(f"{value} is not a UDP port (1-65535)")
+    return value
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{value} must be between 0 and 1")
+    return value
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{value} must be more than 0 s")
+    return value
+
+
+# ---------------------------------------------------------------------- sim serve
+def cmd_sim_serve(args) -> int:
+    from .sim.crazyflie import SimCrazyflie
+    from .sim.udp import UdpServer
+
+    sims = [SimCrazyflie(seed=args.seed + i, flow_deck=not args.no_flow_deck,
+                         multiranger=args.multiranger, battery_soc=args.battery,
+                         auto_reboot=True, name=f"cf{i}") for i in range(args.count)]
+    try:
+        server = UdpServer(sims, host=args.host, port=args.port).start()
+    except OSError as e:
+        raise UsageError(f"cannot serve on {args.host}:{args.port}: {e.strerror or e}; "
+                         f"pick another --port or stop the program using it") from None
+    decks = "Flow deck v2" if not args.no_flow_deck else "no Flow deck"
+    decks += " + Multi-ranger" if args.multiranger else ""
+    print(f"groundstation {__version__}: serving {args.count} simulated Crazyflie 2.1 "
+          f"({decks}, seed {args.seed}) over UDP:", flush=True)
+    for uri in server.uris:
+        print(f"  {uri}", flush=True)
+    print(f"connect with cflib or cfclient, e.g.  CFLIB_URI={server.uris[0]} python3 script.py",
+          flush=True)
+    print("Ctrl-C stops the server.", flush=True)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    seen = [0] * len(sims)
+    try:
+        while not stop.wait(0.2):
+            for i, sim in enumerate(sims):
+                for t, what in sim.events[seen[i]:]:
+                    print(f"[{server.uris[i]} t={t:.2f}s] {what}", flush=True)
+                seen[i] = len(sim.events)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.close()
+    print("server stopped", flush=True)
+    return 0
+
+
+# ---------------------------------------------------------------------- bench
+def cmd_bench(args) -> int:
+    from .bench import link
+
+    if args.what in ("link", "all"):
+        print("measuring the link (about 30 s)…", file=sys.stderr, flush=True)
+        result = link.run(seconds=args.seconds, connects=args.connects)
+        if args.json:
+            print(json.dumps({"link": result}))
+        else:
+            print(link.format_table(result))
+    return 0
+
+
+# ---------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="groundstation",
+        description="Fly a Crazyflie 2.x indoors on its own, or its simulated twin.",
+        epilog="Exit codes: 0 ok, 2 bad input, 3 no connection, 4 pre-flight refused, "
+               "5 flight failed, 130 interrupted.")
+    p.add_argument("--version", action="version", version=f"groundstation {__version__}")
+    p.add_argument("--debug", action="store_true", help="show tracebacks and cflib's log")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    sim = sub.add_parser("sim", help="the simulated Crazyflie")
+    sim_sub = sim.add_subparsers(dest="sim_command", metavar="SIMCOMMAND")
+    serve = sim_sub.add_parser(
+        "serve", help="serve simulated Crazyflies over UDP for cflib and cfclient",
+        description="Serve simulated Crazyflies over UDP, one CRTP packet per datagram, as "
+                    "CrazySim does: unmodified cflib programs and cfclient connect with "
+                    "udp://HOST:PORT (set CFLIB_URI for cflib's examples).")
+    serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    serve.add_argument("--port", type=_port, default=19850,
+                       help="UDP port of the first drone (default 19850, where cflib scans)")
+    serve.add_argument("--count", type=_positive_int, default=1,
+                       help="number of drones, on consecutive ports (default 1)")
+    serve.add_argument("--seed", type=int, default=0, help="seed of the first drone (default 0)")
+    serve.add_argument("--no-flow-deck", action="store_true",
+                       help="simulate a drone without its Flow deck")
+    serve.add_argument("--multiranger", action="store_true",
+                       help="simulate an attached Multi-ranger deck (range.* values)")
+    serve.add_argument("--battery", type=_fraction, default=1.0,
+                       help="battery charge at power-on, 0-1 (default 1.0)")
+    serve.set_defaults(func=cmd_sim_serve)
+
+    bench = sub.add_parser("bench", help="measure speed and timing, print the figures")
+    bench.add_argument("what", nargs="?", default="all", choices=["link", "all"],
+                       help="which benchmark (default all)")
+    bench.add_argument("--json", action="store_true", help="print one JSON object")
+    bench.add_argument("--seconds", type=_seconds, default=10.0,
+                       help="length of the streaming test (default 10 s)")
+    bench.add_argument("--connects", type=_positive_int, default=5,
+                       help="connections to time (default 5)")
+    bench.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.debug else logging.ERROR,
+                        format="%(levelname)s %(name)s: %(message)s")
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return args.func(args)
+    except GroundstationError as e:
+        if args.debug:
+            raise
+        print(f"groundstation: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("groundstation: interrupted", file=sys.stderr)
+        return 130

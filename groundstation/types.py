@@ -1,0 +1,76 @@
+"""The values that flow through the ground station. Each carries ``t``: the event loop's clock
+(seconds, ``loop.time()``) when it was produced or received, so ages and latencies can be
+computed anywhere. On a lockstep loop that clock is simulated time."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class Pose:
+    t: float
+    x: float  # m, estimate frame (the map frame once kalman.initial* are set)
+    y: float
+    z: float
+    yaw: float  # degrees, counter-clockwise from +x
+    vx: float  # m/s, estimate frame
+    vy: float
+    fw_ms: int  # the firmware's 24-bit millisecond timestamp of the log block
+
+
+@dataclass(frozen=True, slots=True)
+class Status:
+    """Battery and supervisor state, logged together at a lower rate."""
+    t: float
+    vbat: float  # V
+    pm_state: int  # 0 battery, 1 charging, 2 charged, 3 low power, 4 shutdown
+    battery_level: int  # %
+    supervisor: int  # supervisor.info bitfield
+    zrange: float  # m, the Flow deck's downward range
+    fw_ms: int
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.supervisor & (1 << 1))
+
+    @property
+    def flying(self) -> bool:
+        return bool(self.supervisor & (1 << 4))
+
+    @property
+    def locked(self) -> bool:
+        return bool(self.supervisor & (1 << 6))
+
+    @property
+    def crashed(self) -> bool:
+        return bool(self.supervisor & (1 << 7))
+
+
+@dataclass(frozen=True, slots=True)
+class Ranges:
+    """Multi-ranger distances in metres (None: nothing within the sensor's reach)."""
+    t: float
+    front: float | None
+    back: float | None
+    left: float | None
+    right: float | None
+    up: float | None
+    fw_ms: int
+
+
+@dataclass(frozen=True, slots=True)
+class LinkQuality:
+    t: float
+    quality: float | None  # 0–100 %, from the radio's acks (None where the link has no such figure)
+    latency_ms: float | None  # p95 round trip of cflib's pings
+    connected: bool = True
+    reason: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class HoverSetpoint:
+    t: float
+    vx: float = 0.0  # m/s, body frame, forward
+    vy: float = 0.0  # m/s, body frame, left
+    yaw_rate: float = 0.0  # deg/s, counter-clockwise positive
+    z: float = 0.0  # m above the floor
