@@ -290,3 +290,34 @@ def test_same_seed_same_flight(lockstep):
     da, db, dc = drift(a, pa), drift(b, pb), drift(c, pc)
     assert math.dist(da, db) < 0.01  # same seed: the same drift
     assert math.dist(da, dc) > 1e-4  # another seed: another drift
+
+
+def test_radio_uri_without_crazyradio_is_a_quick_one_line_error():
+    async def main():
+        with pytest.raises(ConnectError) as info:
+            await Drone().connect("radio://0/80/2M/E7E7E7E7E7", timeout=3.0)
+        return str(info.value)
+
+    message = asyncio.run(main())
+    assert "radio://0/80/2M/E7E7E7E7E7" in message and "\n" not in message
+    assert "Crazyradio" in message
+
+
+def test_link_quality_and_latency_reach_telemetry(lockstep):
+    async def flight(uri, sim):
+        drone = await connected(uri)
+        try:
+            seen = []
+            async for link in drone.telemetry.link():
+                seen.append(link)
+                if any(s.quality is not None for s in seen) and any(
+                        s.latency_ms is not None for s in seen):
+                    break
+            return seen
+        finally:
+            await drone.disconnect()
+
+    seen, _ = lockstep(flight)
+    assert all(s.connected for s in seen)
+    assert max(s.quality or 0 for s in seen) == 100.0
+    assert min(s.latency_ms for s in seen if s.latency_ms is not None) >= 0

@@ -131,3 +131,17 @@ def test_dt_grid():
     sim = SimCrazyflie()
     sim.advance_to(0.0123)
     assert sim.t == pytest.approx(2 * DT)
+
+
+def test_position_and_velocity_world_setpoints():
+    sim = SimCrazyflie(seed=2)
+    for _ in range(400):
+        sim.handle_packet(0x70, struct.pack("<Bffff", 7, 1.0, -0.5, 0.8, 45.0))  # position
+        sim.advance_to(sim.t + 0.01)
+    ex, ey, ez, eyaw = sim.estimate.position(sim.body)
+    assert (ex, ey, ez) == pytest.approx((1.0, -0.5, 0.8), abs=0.03)
+    assert eyaw == pytest.approx(45.0, abs=2.0)
+    for _ in range(200):
+        sim.handle_packet(0x70, struct.pack("<Bffff", 8, 0.0, 0.4, 0.0, 0.0))  # velocity world
+        sim.advance_to(sim.t + 0.01)
+    assert sim.body.vy == pytest.approx(0.4, abs=0.02) and abs(sim.body.vx) < 0.02
