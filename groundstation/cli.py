@@ -34,24 +34,22 @@ def _port(text: str) -> int:
     return value
 
 
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"{value} must be between 0 and 1")
-    return value
+def _number(low: float, high: float, *, above_low: bool = False):
+    """An argparse type: a number in [low, high], or (low, high] with ``above_low``."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not low <= value <= high or (above_low and value == low):
+            side = "more than" if above_low else "from"
+            raise argparse.ArgumentTypeError(f"{value:g} is out of range: {side} {low:g} to {high:g}")
+        return value
+    return parse
 
 
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"{value} must be more than 0 s")
-    return value
+_fraction = _number(0.0, 1.0)
+_seconds = _number(0.0, 3600.0, above_low=True)
 
 
 # ---------------------------------------------------------------------- sim serve
@@ -120,6 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser("sim", help="the simulated Crazyflie")
     sim_sub = sim.add_subparsers(dest="sim_command", metavar="SIMCOMMAND")
+    sim.set_defaults(func=lambda _args: sim.print_help() or 2)
     serve = sim_sub.add_parser(
         "serve", help="serve simulated Crazyflies over UDP for cflib and cfclient",
         description="Serve simulated Crazyflies over UDP, one CRTP packet per datagram, as "

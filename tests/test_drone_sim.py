@@ -195,31 +195,22 @@ def test_emergency_stop_locks_and_preflight_refuses(lockstep):
     assert any("emergency stop" in w for _, w in sim.events)
 
 
-def test_missing_flow_deck_refused(lockstep):
+@pytest.mark.parametrize("options, reason", [
+    ({"flow_deck": False}, "no Flow deck detected"),
+    ({"battery_soc": 0.03}, "battery at 3"),
+])
+def test_preflight_refuses_unfit_drone(lockstep, options, reason):
     async def flight(uri, sim):
         drone = await connected(uri)
         try:
-            with pytest.raises(PreflightError, match="Flow deck"):
+            with pytest.raises(PreflightError, match=reason):
                 await drone.preflight()
         finally:
             await drone.disconnect()
         return True
 
-    ok, sim = lockstep(flight, flow_deck=False)
+    ok, sim = lockstep(flight, **options)
     assert ok and not sim.body.motors
-
-
-def test_flat_battery_refused(lockstep):
-    async def flight(uri, sim):
-        drone = await connected(uri)
-        try:
-            with pytest.raises(PreflightError, match="battery at 3"):
-                await drone.preflight()
-        finally:
-            await drone.disconnect()
-        return True
-
-    assert lockstep(flight, battery_soc=0.03)[0]
 
 
 def test_multiranger_ranges_reach_telemetry(lockstep):

@@ -279,7 +279,7 @@ class SimCrazyflie:
         bad = self.locked or self.crashed
         bits = (0 if bad else CAN_BE_ARMED) | (IS_ARMED if armed and not bad else 0)
         bits |= AUTO_ARM if auto_arm else 0
-        bits |= CAN_FLY if armed and not bad and self.flow_ok_for_flight() else 0
+        bits |= CAN_FLY if armed and not bad else 0  # the firmware lets a drone without Flow deck fly
         bits |= IS_FLYING if self.flying else 0
         bits |= IS_LOCKED if self.locked else 0
         bits |= IS_CRASHED if self.crashed else 0
@@ -288,9 +288,6 @@ class SimCrazyflie:
         elif self.hl is not None and not self.ll_active:
             bits |= HL_FINISHED if self.hl.finished(self.t) else HL_ACTIVE
         return bits
-
-    def flow_ok_for_flight(self) -> bool:
-        return True  # the firmware lets a drone without a flow deck take off (and drift)
 
     def _param(self, name: str) -> float:
         return self._params[name].value
@@ -425,17 +422,18 @@ class SimCrazyflie:
     def _crash(self, reason: str) -> None:
         self.crashed = True
         self.crash_reason = reason
-        self.hl = None
-        self.ll = None
-        self.ll_active = False
-        self._event(f"crash: {reason}")
+        self._end_flight(f"crash: {reason}")
 
     def _lock_drone(self, reason: str) -> None:
         self.locked = True
+        self._end_flight(f"locked: {reason}")
+
+    def _end_flight(self, event: str) -> None:
+        """Crashed or locked: the commanders are reset and every setpoint ignored."""
         self.hl = None
         self.ll = None
         self.ll_active = False
-        self._event(f"locked: {reason}")
+        self._event(event)
 
     def _commander_target(self, t: float) -> Target:
         """The firmware's commander arbitration, watchdog and supervisor, as one Target."""

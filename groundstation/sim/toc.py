@@ -138,13 +138,12 @@ def build_param_toc(defaults: dict[str, float], hooks: dict[str, Callable[[float
         ("stabilizer", "estimator", P_U8, rw, 2), ("stabilizer", "controller", P_U8, rw, 1),
         ("stabilizer", "stop", P_U8, rw, 0),
     ]
-    for axis, (kp, ki, kd) in {"roll": (6, 3, 0), "pitch": (6, 3, 0), "yaw": (6, 1, 0.35)}.items():
-        spec += [("pid_attitude", f"{axis}_{k}", P_FLOAT, rw, v) for k, v in
-                 (("kp", kp), ("ki", ki), ("kd", kd))]
-    for axis, (kp, ki, kd) in {"roll": (250, 500, 2.5), "pitch": (250, 500, 2.5),
-                               "yaw": (120, 16.7, 0)}.items():
-        spec += [("pid_rate", f"{axis}_{k}", P_FLOAT, rw, v) for k, v in
-                 (("kp", kp), ("ki", ki), ("kd", kd))]
+    pid_gains = {"pid_attitude": {"roll": (6, 3, 0), "pitch": (6, 3, 0), "yaw": (6, 1, 0.35)},
+                 "pid_rate": {"roll": (250, 500, 2.5), "pitch": (250, 500, 2.5),
+                              "yaw": (120, 16.7, 0)}}
+    for group, axes in pid_gains.items():
+        for axis, gains in axes.items():
+            spec += [(group, f"{axis}_{k}", P_FLOAT, rw, v) for k, v in zip(("kp", "ki", "kd"), gains)]
     spec += [
         ("posCtlPid", "xKp", P_FLOAT, rw, 2.0), ("posCtlPid", "yKp", P_FLOAT, rw, 2.0),
         ("posCtlPid", "zKp", P_FLOAT, rw, 2.0), ("posCtlPid", "xyVelMax", P_FLOAT, rw, 1.0),
