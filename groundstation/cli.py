@@ -91,6 +91,27 @@ def cmd_sim_serve(args) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- route
+DEFAULT_MAP = "maps/lab.yaml"
+
+
+def cmd_route(args) -> int:
+    from .maps import load_map
+    from .planner import plan
+
+    m = load_map(args.map)
+    route = plan(m, args.to, args.start)
+    if not route.legs:
+        print(f"{m.name}: already at {m.place(args.to).id}")
+        return 0
+    print(f"{m.name}: {route.places[0].id} -> {route.places[-1].id}, "
+          f"{len(route.legs)} legs, {route.length:.1f} m")
+    for k, leg in enumerate(route.legs, 1):
+        print(f"  leg {k}: {leg.start.id} -> {leg.end.id}  {leg.length:5.1f} m  "
+              f"(corridor {leg.width:g} m wide)")
+    return 0
+
+
 # ---------------------------------------------------------------------- bench
 def cmd_bench(args) -> int:
     from .bench import link
@@ -137,6 +158,16 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--battery", type=_fraction, default=1.0,
                        help="battery charge at power-on, 0-1 (default 1.0)")
     serve.set_defaults(func=cmd_sim_serve)
+
+    route = sub.add_parser("route", help="print the shortest route to a place",
+                           description="Dijkstra over the map's corridors (Euclidean lengths). "
+                                       "Places are named by id or alias, in any case.")
+    route.add_argument("--to", required=True, metavar="PLACE", help="where to go")
+    route.add_argument("--from", dest="start", metavar="PLACE",
+                       help="where to start (default: the map's first place)")
+    route.add_argument("--map", default=DEFAULT_MAP, metavar="FILE",
+                       help=f"corridor map (default {DEFAULT_MAP})")
+    route.set_defaults(func=cmd_route)
 
     bench = sub.add_parser("bench", help="measure speed and timing, print the figures")
     bench.add_argument("what", nargs="?", default="all", choices=["link", "all"],

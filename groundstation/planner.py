@@ -1,0 +1,62 @@
+"""Routes over a corridor map: Dijkstra on the graph of places, corridors weighted by their
+Euclidean length (networkx), as the indoor assistant of the thesis plans "fly to room 235"."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import networkx as nx
+
+from .errors import UsageError
+from .maps import CorridorMap, Place
+
+
+class NoRouteError(UsageError):
+    pass
+
+
+@dataclass(frozen=True)
+class Leg:
+    start: Place
+    end: Place
+    length: float
+    width: float
+
+
+@dataclass(frozen=True)
+class Route:
+    legs: tuple[Leg, ...]
+
+    @property
+    def length(self) -> float:
+        return sum(leg.length for leg in self.legs)
+
+    @property
+    def places(self) -> list[Place]:
+        return [self.legs[0].start] + [leg.end for leg in self.legs] if self.legs else []
+
+
+def graph(m: CorridorMap) -> nx.Graph:
+    g = nx.Graph()
+    g.add_nodes_from(p.id for p in m.places)
+    for c in m.corridors:
+        # Two corridors between the same places: the shorter one wins.
+        if not g.has_edge(c.a, c.b) or g[c.a][c.b]["weight"] > c.length:
+            g.add_edge(c.a, c.b, weight=c.length, width=c.width)
+    return g
+
+
+def plan(m: CorridorMap, goal: str, start: str | None = None, g: nx.Graph | None = None) -> Route:
+    """The shortest route from ``start`` (default: the map's first place) to ``goal``."""
+    a = m.place(start) if start is not None else m.start
+    b = m.place(goal)
+    g = g if g is not None else graph(m)
+    if a.id == b.id:
+        return Route(())
+    try:
+        ids = nx.dijkstra_path(g, a.id, b.id, weight="weight")
+    except nx.NetworkXNoPath:
+        raise NoRouteError(f"{m.source}: no corridor connects {a.id!r} to {b.id!r}; "
+                           f"add a corridor between them to the map") from None
+    by_id = {p.id: p for p in m.places}
+    return Route(tuple(Leg(by_id[u], by_id[v], g[u][v]["weight"], g[u][v]["width"])
+                       for u, v in zip(ids, ids[1:])))

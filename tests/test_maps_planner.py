@@ -1,0 +1,144 @@
+from pathlib import Path
+
+import pytest
+import yaml
+from hypothesis import given, settings, strategies as st
+
+from groundstation.cli import main
+from groundstation.maps import SHIPPED_MAPS, MapError, load_map, parse_map
+from groundstation.planner import NoRouteError, plan
+
+GOOD = {
+    "name": "t", "cruise_height": 1.0,
+    "places": [{"id": "dock", "xy": [0, 0], "aliases": ["home"]},
+               {"id": "junction", "xy": [10, 0]},
+               {"id": "room235", "xy": [10, 6], "aliases": ["room 235", "Stefan's office"]}],
+    "corridors": [{"between": ["dock", "junction"], "width": 2.0},
+                  {"between": ["junction", "room235"], "width": 1.5}],
+}
+
+
+def variant(**changes):
+    doc = yaml.safe_load(yaml.safe_dump(GOOD))
+    for path, value in changes.items():
+        target = doc
+        keys = path.split("__")
+        for k in keys[:-1]:
+            target = target[int(k)] if k.isdigit() else target[k]
+        last = keys[-1]
+        target[int(last) if last.isdigit() else last] = value
+    return doc
+
+
+def test_shipped_maps_load_and_every_place_is_reachable():
+    files = sorted(SHIPPED_MAPS.glob("*.yaml"))
+    assert {f.stem for f in files} >= {"lab", "ring", "office"}
+    for f in files:
+        m = load_map(f)
+        for p in m.places[1:]:
+            route = plan(m, p.id)
+            assert route.places[0] == m.start and route.places[-1] == p
+    assert len(load_map("maps/office.yaml").places) >= 20
+    assert load_map("lab.yaml").place("Stefan's office").id == "room235"
+
+
+@pytest.mark.parametrize("name", ["room235", "Room 235", "ROOM-235", "stefans office",
+                                  "Stefan's Office"])
+def test_names_resolve_by_id_or_alias_any_case(name):
+    assert parse_map(GOOD).place(name).id == "room235"
+
+
+def test_unknown_place_suggests():
+    with pytest.raises(MapError, match=r"did you mean 'room 235'"):
+        parse_map(GOOD).place("rom 235")
+
+
+def test_route_legs_and_length():
+    route = plan(parse_map(GOOD), "stefan's office", "home")
+    assert [p.id for p in route.places] == ["dock", "junction", "room235"]
+    assert route.length == pytest.approx(16.0)
+    assert [leg.width for leg in route.legs] == [2.0, 1.5]
+
+
+def test_ring_prefers_the_shorter_of_competing_routes():
+    m = load_map(SHIPPED_MAPS / "ring.yaml")
+    assert [p.id for p in plan(m, "lab").places] == ["lobby", "south", "north", "northeast"]
+    assert [p.id for p in plan(m, "east", "west").places][1] in ("north", "lobby")
+
+
+def test_no_route_is_reported():
+    doc = variant()
+    doc["places"].append({"id": "island", "xy": [30, 30]})
+    doc["rooms"] = [{"around": "island", "size": [3, 3]}]
+    with pytest.raises(NoRouteError, match="no corridor connects 'dock' to 'island'"):
+        plan(parse_map(doc), "island")
+
+
+@pytest.mark.parametrize("doc, message", [
+    (variant(corridors__0__between=["dock", "junctoin"]), r"corridors\[0\]\.between: unknown place 'junctoin' \(did you mean 'junction'\?\)"),
+    (variant(corridors__0__width=0), r"corridors\[0\]\.width: must be more than 0"),
+    (variant(corridors__1__width=-1.5), r"corridors\[1\]\.width: must be more than 0"),
+    (variant(places__1__id="dock"), r"places\[1\]: .*dock"),
+    (variant(places__1__aliases=["HOME"]), r"places\[1\]: the name 'HOME' is already used by place 'dock'"),
+    (variant(places=GOOD["places"] + [{"id": "attic", "xy": [40, 40]}]), r"places\[3\]: 'attic' at \[40.0, 40.0\] is outside every corridor"),
+    (variant(cruise_height=5.0), r"cruise_height: .* below the ceiling"),
+    (variant(places=[]), r"places: expected a non-empty list"),
+    (variant(corridors__0={"between": ["dock", "junction"], "width": 2, "color": "red"}), r"unknown key 'color'"),
+    (["not", "a", "map"], r"top level: expected a mapping"),
+])
+def test_bad_maps_name_entry_and_fix(doc, message):
+    with pytest.raises(MapError, match=message) as info:
+        parse_map(doc, "bad.yaml")
+    assert str(info.value).startswith("bad.yaml: ") and "\n" not in str(info.value)
+
+
+def test_bad_files(tmp_path):
+    with pytest.raises(MapError, match="no such map file"):
+        load_map(tmp_path / "missing.yaml")
+    f = tmp_path / "broken.yaml"
+    f.write_text("name: x\nplaces: [\n")
+    with pytest.raises(MapError, match=r"broken.yaml: line \d+: not valid YAML"):
+        load_map(f)
+    f.write_text("!!python/object/apply:os.system ['echo hi']\n")
+    with pytest.raises(MapError):
+        load_map(f)  # safe_load refuses to build Python objects
+
+
+json_like = st.recursive(
+    st.none() | st.booleans() | st.integers(-5, 50) | st.floats(-1e3, 1e3) | st.text(max_size=6),
+    lambda kids: st.lists(kids, max_size=4) | st.dictionaries(
+        st.sampled_from(["name", "cruise_height", "places", "corridors", "id", "xy", "between",
+                         "width", "rooms", "around", "size", "aliases", "people", "path",
+                         "speed", "obstacles", "box", "min", "max", "height"]), kids, max_size=5),
+    max_leaves=25)
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(json_like)
+def test_any_structure_is_a_map_or_a_one_line_map_error(doc):
+    try:
+        parse_map(doc, "fuzz.yaml")
+    except MapError as e:
+        assert "\n" not in str(e) and str(e).startswith("fuzz.yaml: ")
+
+
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(st.sampled_from(["places", "corridors"]), st.integers(0, 2), st.sampled_from(
+    ["id", "xy", "between", "width", "aliases"]), json_like)
+def test_mutated_good_map_never_raises_anything_but_map_error(section, index, key, value):
+    doc = variant()
+    items = doc[section]
+    if index < len(items):
+        items[index][key] = value
+    try:
+        parse_map(doc, "fuzz.yaml")
+    except MapError as e:
+        assert "\n" not in str(e)
+
+
+def test_route_command(capsys):
+    assert main(["route", "--to", "Stefan's office"]) == 0
+    out = capsys.readouterr().out
+    assert "dock -> room235, 4 legs, 20.0 m" in out and "leg 4: junction -> room235" in out
+    assert main(["route", "--to", "rom235"]) == 2
+    assert "did you mean 'room 235'" in capsys.readouterr().err
