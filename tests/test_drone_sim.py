@@ -82,14 +82,18 @@ def test_connect_times_out_when_nothing_answers():
     assert 0.5 <= elapsed < 3.0
 
 
-def test_connect_unknown_uri_is_one_line_error():
+@pytest.mark.parametrize("uri, hint", [
+    ("bogus://nowhere", "No driver found"),
+    ("radio://0/80/2M/E7E7E7E7E7", "Crazyradio"),  # no Crazyradio on this machine
+])
+def test_unusable_uri_is_a_quick_one_line_error(uri, hint):
     async def main():
         with pytest.raises(ConnectError) as info:
-            await Drone().connect("bogus://nowhere", timeout=1.0)
+            await Drone().connect(uri, timeout=3.0)
         return str(info.value)
 
     message = asyncio.run(main())
-    assert "bogus://nowhere" in message and "\n" not in message
+    assert uri in message and hint in message and "\n" not in message
 
 
 def test_telemetry_rates(lockstep):
@@ -281,17 +285,6 @@ def test_same_seed_same_flight(lockstep):
     da, db, dc = drift(a, pa), drift(b, pb), drift(c, pc)
     assert math.dist(da, db) < 0.01  # same seed: the same drift
     assert math.dist(da, dc) > 1e-4  # another seed: another drift
-
-
-def test_radio_uri_without_crazyradio_is_a_quick_one_line_error():
-    async def main():
-        with pytest.raises(ConnectError) as info:
-            await Drone().connect("radio://0/80/2M/E7E7E7E7E7", timeout=3.0)
-        return str(info.value)
-
-    message = asyncio.run(main())
-    assert "radio://0/80/2M/E7E7E7E7E7" in message and "\n" not in message
-    assert "Crazyradio" in message
 
 
 def test_link_quality_and_latency_reach_telemetry(lockstep):

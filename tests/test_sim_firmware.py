@@ -145,3 +145,13 @@ def test_position_and_velocity_world_setpoints():
         sim.handle_packet(0x70, struct.pack("<Bffff", 8, 0.0, 0.4, 0.0, 0.0))  # velocity world
         sim.advance_to(sim.t + 0.01)
     assert sim.body.vy == pytest.approx(0.4, abs=0.02) and abs(sim.body.vx) < 0.02
+
+
+def test_param_default_value_survives_a_write():
+    sim = SimCrazyflie()
+    out = wire(sim)
+    p = sim.param_toc.by_name("pid_attitude.roll_kp")
+    sim.handle_packet(0x22, struct.pack("<Hf", p.ident, 9.5))  # write
+    assert out[-1] == (0x22, struct.pack("<Hf", p.ident, 9.5))  # echoed
+    sim.handle_packet(0x23, struct.pack("<BH", 6, p.ident))  # default value
+    assert out[-1] == (0x23, struct.pack("<BHBf", 6, p.ident, 0, 6.0))

@@ -184,6 +184,7 @@ class SimCrazyflie:
              "kalman.resetEstimation": self._on_reset_estimation,
              "motion.disable": self._on_motion_disable})
         self._params = {f"{p.group}.{p.name}": p for p in self.param_toc.items}
+        self._param_defaults = [p.value for p in self.param_toc.items]
         self.blocks: dict[int, LogBlock] = {}
         self.ll: LowLevelSetpoint | None = None
         self.ll_active = False
@@ -632,8 +633,7 @@ class SimCrazyflie:
         if ch == 3 and d[0] == 6:  # default value
             ident = struct.unpack("<H", d[1:3])[0]
             p = self.param_toc.items[ident]
-            default = build_param_toc({}, {}).items[ident].value
-            self._emit(PARAM << 4 | 3, d[:3] + b"\0" + pack_value(p.fmt, default))
+            self._emit(PARAM << 4 | 3, d[:3] + b"\0" + pack_value(p.fmt, self._param_defaults[ident]))
             return True
         return False
 
