@@ -1,7 +1,8 @@
 """The one entry point: ``groundstation COMMAND …``.
 
 Exit codes: 0 success; 1 unexpected error; 2 bad usage or input; 3 no connection / link lost;
-4 pre-flight check refused; 5 flight failed; 130 interrupted.
+4 pre-flight check refused; 5 flight failed; 6 camera failed; 7 perception failed;
+130 interrupted.
 """
 from __future__ import annotations
 
@@ -112,6 +113,56 @@ def cmd_route(args) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- fly
+def cmd_fly(args) -> int:
+    from .maps import load_map
+    from .planner import plan
+
+    m = load_map(args.map)
+    route = plan(m, args.to, args.start)
+    goal = m.place(args.to)
+    if not route.legs:
+        print(f"{m.name}: already at {goal.id}; nothing to fly")
+        return 0
+    names = " → ".join(p.id for p in route.places)
+    alias = f" ({goal.aliases[0]})" if goal.aliases else ""
+    print(f"{m.name}: {names}{alias}, {route.length:.1f} m in {len(route.legs)} legs")
+    if not args.dry_run:
+        if args.perception == "oracle":
+            raise UsageError("--perception oracle exists only in the simulator: add --dry-run, "
+                             "or give a trained obstacle model (the NSIDORA issue adds them)")
+        raise UsageError("no trained obstacle model ships yet; fly with --dry-run")
+    return _fly_dry_run(args, m, route, goal)
+
+
+def _fly_dry_run(args, m, route, goal) -> int:
+    from .control.flight import FlightConfig
+    from .errors import FlightError
+    from .sim.camera import Artefacts
+    from .sim.dryrun import dry_run
+    from .sim.world import CameraSpec
+
+    print(f"dry run: simulated Crazyflie (seed {args.seed}) under cflib, MuJoCo world from "
+          f"{m.source}, perception: {args.perception} (the simulator's exact distances)"
+          if args.perception == "oracle" else "", flush=True)
+    result = dry_run(m, route, seed=args.seed,
+                     progress=lambda line: print(line, flush=True),
+                     camera=CameraSpec(hfov_deg=args.fov),
+                     artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
+                     config=FlightConfig(cruise=args.speed), realtime=args.realtime,
+                     limit_s=args.timeout)
+    speed = result.sim_time_s / max(result.wall_s, 1e-9)
+    print(f"dry run: {result.sim_time_s:.1f} s simulated in {result.wall_s:.1f} s wall "
+          f"({speed:.1f}× real time); the drone is {result.truth_miss_m:.2f} m from {goal.id}"
+          + (f"; crash: {result.crash_reason}" if result.crashed else ""), flush=True)
+    if result.error is not None:
+        raise result.error
+    if result.truth_miss_m > 0.5:
+        raise FlightError(f"the simulated drone landed {result.truth_miss_m:.2f} m from "
+                          f"{goal.id} (its estimate drifted)")
+    return 0
+
+
 # ---------------------------------------------------------------------- bench
 def cmd_bench(args) -> int:
     from .bench import link
@@ -132,7 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="groundstation",
         description="Fly a Crazyflie 2.x indoors on its own, or its simulated twin.",
         epilog="Exit codes: 0 ok, 2 bad input, 3 no connection, 4 pre-flight refused, "
-               "5 flight failed, 130 interrupted.")
+               "5 flight failed, 6 camera failed, 7 perception failed, 130 interrupted.")
     p.add_argument("--version", action="version", version=f"groundstation {__version__}")
     p.add_argument("--debug", action="store_true", help="show tracebacks and cflib's log")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
@@ -168,6 +219,44 @@ def build_parser() -> argparse.ArgumentParser:
     route.add_argument("--map", default=DEFAULT_MAP, metavar="FILE",
                        help=f"corridor map (default {DEFAULT_MAP})")
     route.set_defaults(func=cmd_route)
+
+    fly = sub.add_parser(
+        "fly", help="fly to a place on the map",
+        description="Plan the shortest route to PLACE, take off, follow it corridor by "
+                    "corridor on the Flow-deck position estimate while the camera's obstacle "
+                    "distances slow and steer the drone, and land at PLACE. --dry-run flies "
+                    "the same code against a simulated Crazyflie in a world built from the map.",
+        epilog="Exit codes: 0 landed at the place, 2 bad input (unknown place, bad map, no "
+               "route), 3 no connection / link lost, 4 pre-flight refused, 5 flight failed "
+               "(crash, timeout, landed elsewhere), 6 camera failed, 7 perception failed.")
+    fly.add_argument("--to", required=True, metavar="PLACE", help="where to go (id or alias)")
+    fly.add_argument("--from", dest="start", metavar="PLACE",
+                     help="where the drone stands (default: the map's first place)")
+    fly.add_argument("--map", default=DEFAULT_MAP, metavar="FILE",
+                     help=f"corridor map (default {DEFAULT_MAP})")
+    target = fly.add_mutually_exclusive_group(required=True)
+    target.add_argument("--uri", help="the real drone, e.g. radio://0/80/2M/E7E7E7E7E7")
+    target.add_argument("--dry-run", action="store_true",
+                        help="fly a simulated Crazyflie (through cflib, on simulated time)")
+    fly.add_argument("--camera", default="0", metavar="SRC",
+                     help="real flights: video device index, file or URL (default 0)")
+    fly.add_argument("--perception", default="oracle", choices=["oracle"],
+                     help="obstacle distances: oracle = the simulator's exact ones "
+                          "(dry runs only; the default until a trained model ships)")
+    fly.add_argument("--seed", type=int, default=0,
+                     help="dry runs: textures, lights, people, sensor noise (default 0)")
+    fly.add_argument("--speed", type=_number(0.1, 1.5), default=0.6,
+                     help="cruise speed, m/s (default 0.6)")
+    fly.add_argument("--fov", type=_number(40.0, 150.0), default=90.0,
+                     help="dry runs: horizontal field of view of the camera, degrees (default 90)")
+    fly.add_argument("--clean-camera", action="store_true",
+                     help="dry runs: no analog-video artefacts (noise, blur, dropouts)")
+    fly.add_argument("--realtime", action="store_true",
+                     help="dry runs: run at wall-clock pace instead of simulated time")
+    fly.add_argument("--timeout", type=_seconds, default=None,
+                     help="give up and land after this many seconds of flight "
+                          "(default 30 s + 3× the cruise time of the route)")
+    fly.set_defaults(func=cmd_fly)
 
     bench = sub.add_parser("bench", help="measure speed and timing, print the figures")
     bench.add_argument("what", nargs="?", default="all", choices=["link", "all"],

@@ -20,3 +20,8 @@ class PreflightError(GroundstationError):
 
 class FlightError(GroundstationError):
     exit_code = 5
+
+
+class CameraError(GroundstationError):
+    """The camera does not open, or stops delivering frames."""
+    exit_code = 6

@@ -300,6 +300,15 @@ def parse_map(data, source: str = "<map>") -> CorridorMap:
         for j, q in enumerate(person.path):
             if not m.is_free(*q):
                 ck.fail(f"people[{i}].path[{j}]", f"{list(q)} is inside a wall")
+        for j, (q0, q1) in enumerate(zip(person.path, person.path[1:])):
+            steps = max(2, int(math.dist(q0, q1) / 0.1))
+            for k in range(steps + 1):
+                u = k / steps
+                x, y = q0[0] + u * (q1[0] - q0[0]), q0[1] + u * (q1[1] - q0[1])
+                if not m.is_free(x, y):
+                    ck.fail(f"people[{i}].path", f"the walk from {list(q0)} to {list(q1)} goes "
+                                                 f"through a wall near ({x:.1f}, {y:.1f}); add "
+                                                 f"a point at the corner")
     return m
 
 

@@ -60,3 +60,24 @@ def plan(m: CorridorMap, goal: str, start: str | None = None, g: nx.Graph | None
     by_id = {p.id: p for p in m.places}
     return Route(tuple(Leg(by_id[u], by_id[v], g[u][v]["weight"], g[u][v]["width"])
                        for u, v in zip(ids, ids[1:])))
+
+
+def tour(m: CorridorMap, start: str | None = None, g: nx.Graph | None = None) -> Route:
+    """A route through every place reachable from ``start``: a depth-first walk of the
+    shortest-path tree, going back along the corridors it came by. For testing a whole map
+    in one flight."""
+    a = m.place(start) if start is not None else m.start
+    g = g if g is not None else graph(m)
+    _, paths = nx.single_source_dijkstra(g, a.id, weight="weight")
+    tree = nx.Graph()
+    for path in paths.values():
+        nx.add_path(tree, path)
+    walk = [a.id]
+    for u, v, kind in nx.dfs_labeled_edges(tree, a.id):
+        if u != v and kind in ("forward", "reverse"):
+            walk.append(v if kind == "forward" else u)
+    last_new = max(walk.index(p) for p in set(walk))
+    walk = walk[:last_new + 1]  # no need to walk back from the last new place
+    by_id = {p.id: p for p in m.places}
+    return Route(tuple(Leg(by_id[u], by_id[v], g[u][v]["weight"], g[u][v]["width"])
+                       for u, v in zip(walk, walk[1:])))

@@ -74,3 +74,27 @@ class HoverSetpoint:
     vy: float = 0.0  # m/s, body frame, left
     yaw_rate: float = 0.0  # deg/s, counter-clockwise positive
     z: float = 0.0  # m above the floor
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Frame:
+    """One camera image (H×W×3 uint8, BGR as OpenCV gives it)."""
+    t: float  # when it was captured (for a capture device: when the read returned)
+    image: "object"  # numpy.ndarray
+    seq: int  # the source's frame counter (gaps are dropped frames)
+    source: str
+    truth: "WindowDistances | None" = None  # the simulator's exact labels; never on real frames
+
+
+@dataclass(frozen=True, slots=True)
+class WindowDistances:
+    """Distances in metres to the nearest obstacle seen in the left, centre and right windows
+    of a frame (NSIDORA's three outputs), with ``t`` the frame's capture time."""
+    t: float
+    left: float
+    centre: float
+    right: float
+    source: str = ""  # what produced them: "oracle", "nsidora", ...
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return self.left, self.centre, self.right

@@ -57,5 +57,5 @@ rooms:
   - {around: mid, size: [4.0, 4.0]}
   - {around: server, size: [3.0, 3.0]}
 people:
-  - path: [[2.0, 0.0], [18.0, 0.0], [20.0, 6.0]]
+  - path: [[2.0, 0.0], [20.0, 0.0], [20.0, 6.0]]
     speed: 1.0

@@ -6,6 +6,7 @@ import pytest
 
 from groundstation.drone import Drone
 from groundstation.errors import ConnectError, PreflightError
+from groundstation.sim import OpenSpace
 
 
 async def connected(uri, **kw):
@@ -218,10 +219,7 @@ def test_preflight_refuses_unfit_drone(lockstep, options, reason):
 
 
 def test_multiranger_ranges_reach_telemetry(lockstep):
-    class Wall:
-        def collision(self, x, y, z):
-            return None
-
+    class Wall(OpenSpace):
         def ranges(self, x, y, z, yaw):
             return {"front": 1.25, "left": 0.5}
 
@@ -239,12 +237,9 @@ def test_multiranger_ranges_reach_telemetry(lockstep):
 
 
 def test_collision_reported_by_world_ends_flight_as_crash(lockstep):
-    class WallAtX:
+    class WallAtX(OpenSpace):
         def collision(self, x, y, z):
             return "hit the wall at x = 1.5 m" if x > 1.5 else None
-
-        def ranges(self, x, y, z, yaw):
-            return {}
 
     async def flight(uri, sim):
         drone = await connected(uri)

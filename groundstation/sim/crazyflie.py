@@ -58,7 +58,10 @@ MAX_LOG_PAYLOAD = 26
 
 
 class World(Protocol):
-    """What the simulated world tells the drone (the maps issue builds one from a map)."""
+    """What the simulated world tells the drone (``sim.world.MapWorld`` builds one from a map)."""
+
+    def advance_to(self, t: float) -> None:
+        """Move what moves in the world (people) on to simulated time ``t``."""
 
     def collision(self, x: float, y: float, z: float) -> str | None:
         """A description of what the drone at (x, y, z) touches, or None."""
@@ -69,6 +72,9 @@ class World(Protocol):
 
 class OpenSpace:
     """A floor and nothing else: the default world."""
+
+    def advance_to(self, t):
+        pass
 
     def collision(self, x, y, z):
         return None
@@ -399,6 +405,7 @@ class SimCrazyflie:
         impact = self.body.step(DT, target)
         self.estimate.step(DT, self.body)
         self.battery.step(DT, self.body)
+        self.world.advance_to(t)
         if impact is not None and impact > CRASH_SPEED and not self.crashed:
             self._crash(f"hit the floor at {impact:.1f} m/s")
         if not self.crashed and (self.body.motors or not self.body.on_ground):

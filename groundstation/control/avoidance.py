@@ -1,0 +1,72 @@
+"""Arbitration over the three obstacle distances (left, centre, right), as the indoor-drone
+papers the NSIDORA work builds on do it: three zones on the centre distance.
+
+- safe (centre ≥ ``safe``): cruise at full speed;
+- decision (``danger`` ≤ centre < ``safe``): slow down in proportion to the distance and
+  steer toward the side with more room;
+- danger (centre < ``danger``, or a side closer than ``side_danger``): hover (back off a
+  little when very close) and turn and slide toward the freer side.
+
+The side is chosen once when the drone leaves the safe zone and kept until it has been safe
+for ``commit_s``: a person or box that slides from the centre window into a side window
+would otherwise flip the choice and pull the drone back into it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..types import WindowDistances
+
+SAFE, DECISION, DANGER, BLIND = "safe", "decision", "danger", "blind"
+
+
+@dataclass(frozen=True)
+class Zones:
+    danger: float = 0.6  # m, centre distance below which the drone stops
+    # m, centre distance from which it cruises. The centre window's edge rays (±22.5°) meet a
+    # wall c metres to the side at 2.6 c: 1.5 m lets the drone fly 0.58 m from a wall
+    # without the wall itself slowing it down.
+    safe: float = 1.5
+    side_danger: float = 0.35  # m, a side window this close pushes the drone away from it
+    back_off: float = 0.45  # m, centre distance below which it backs away slowly
+    commit_s: float = 1.0  # s of safe flight before the chosen side is forgotten
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    zone: str
+    speed_scale: float  # 0..1 of cruise speed (negative: back off)
+    side: float  # +1 make room to the left, -1 to the right, 0 nothing to avoid
+    urgency: float  # 0..1, how hard to turn and slide
+
+
+class Arbiter:
+    def __init__(self, zones: Zones = Zones()):
+        self.zones = zones
+        self.side = 0.0
+        self._safe_since: float | None = None
+
+    def decide(self, d: WindowDistances | None, now: float, max_age: float = 0.5) -> Decision:
+        z = self.zones
+        if d is None or now - d.t > max_age:
+            return Decision(BLIND, 0.0, 0.0, 0.0)  # no fresh view ahead: do not move forward
+        left, centre, right = d.as_tuple()
+        if left < z.side_danger <= right or right < z.side_danger <= left:
+            # Too close to one side: move away from it whatever the centre says.
+            side = 1.0 if left > right else -1.0  # toward the side with more room
+            scale = min(1.0, max(0.0, (centre - z.danger) / (z.safe - z.danger)))
+            return Decision(DANGER if centre < z.danger else DECISION, scale, side, 1.0)
+        if centre >= z.safe:
+            if self._safe_since is None:
+                self._safe_since = now
+            if now - self._safe_since >= z.commit_s:
+                self.side = 0.0
+            return Decision(SAFE, 1.0, 0.0, 0.0)
+        self._safe_since = None
+        if self.side == 0.0:
+            self.side = 1.0 if left >= right else -1.0
+        if centre < z.danger:
+            scale = -0.3 if centre < z.back_off else 0.0
+            return Decision(DANGER, scale, self.side, 1.0)
+        scale = (centre - z.danger) / (z.safe - z.danger)
+        return Decision(DECISION, scale, self.side, 1.0 - scale)

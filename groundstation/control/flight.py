@@ -1,0 +1,134 @@
+"""The flight controller: route following plus obstacle arbitration, to body-frame hover
+setpoints (vx forward, vy left, yaw rate), one call per control tick.
+
+How the two combine, and why:
+- The drone flies *along the leg* in the map frame (speed from the arbitration, the distance
+  left and the turn ahead) and holds a lateral offset from the leg's centre line with a
+  proportional term. The camera faces down the leg, so what it sees is what the drone flies
+  into; at a corner the drone stops and turns before it goes on.
+- Avoidance moves that offset toward the free side while anything is in the decision or
+  danger zone, and biases the heading toward that side (so the camera looks into the gap it
+  is taking). The offset is kept after the obstacle leaves the view, and decays only with
+  distance flown in the safe zone: a box seen ahead is still beside the drone when the camera
+  no longer sees it.
+- When the offset has used up the room on the chosen side and the way is still blocked, the
+  other side is tried.
+- Close to the goal the offset and the bias fade out: the drone must land on the place.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..planner import Route
+from ..types import Pose, WindowDistances
+from .avoidance import BLIND, SAFE, Arbiter, Decision, Zones
+from .route import Progress, RouteFollower, wrap
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    cruise: float = 0.6  # m/s along the route in the safe zone
+    lateral_max: float = 0.45  # m/s sideways
+    accel: float = 0.4  # m/s², braking before a corner or the goal
+    corner_speed: float = 0.15  # m/s into a turn of more than ``corner_deg``
+    corner_deg: float = 20.0
+    yaw_gain: float = 2.0  # deg/s per degree of heading error
+    yaw_rate_max: float = 90.0  # deg/s
+    heading_gate_deg: float = 35.0  # no forward motion while the heading is off by more
+    cross_gain: float = 1.2  # 1/s, lateral velocity per metre of offset error
+    offset_rate: float = 0.5  # m/s the avoidance offset moves at full urgency
+    offset_decay_m: float = 2.5  # m of safe flight to forget 63 % of the offset
+    wall_margin: float = 0.6  # m kept between the drone's centre and a corridor wall (see Zones.safe)
+    max_bias_deg: float = 20.0  # heading turned toward the free side at full urgency
+    flip_after_s: float = 1.5  # s blocked at the edge of the room before trying the other side
+    goal_fade_m: float = 1.2  # offset and bias fade to zero over the last metres
+    arrive_m: float = 0.15  # goal reached this close along the last leg
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    vx: float  # m/s body forward
+    vy: float  # m/s body left
+    yaw_rate: float  # deg/s
+    progress: Progress
+    decision: Decision
+    offset: float  # m, the lateral offset held from the leg's centre line
+    arrived: bool
+
+
+class FlightController:
+    def __init__(self, route: Route, zones: Zones = Zones(), config: FlightConfig = FlightConfig()):
+        self.follower = RouteFollower(route)
+        self.arbiter = Arbiter(zones)
+        self.cfg = config
+        self.offset = 0.0
+        self._leg = 0
+        self._t: float | None = None
+        self._cornered_s = 0.0
+
+    def step(self, pose: Pose, distances: WindowDistances | None, now: float) -> Command:
+        cfg = self.cfg
+        dt = 0.0 if self._t is None else min(max(now - self._t, 0.0), 0.2)
+        self._t = now
+        prog = self.follower.update(pose.x, pose.y)
+        if prog.leg != self._leg:  # a new leg: its own centre line, nothing to avoid yet
+            self._leg, self.offset = prog.leg, 0.0
+        decision = self.arbiter.decide(distances, now)
+        leg = self.follower.current
+        fade = min(1.0, max(0.0, prog.left_total / cfg.goal_fade_m)) if self.follower.last_leg \
+            else 1.0
+        room = max(0.0, leg.width / 2 - cfg.wall_margin) * fade
+
+        # The lateral offset: pushed by avoidance, forgotten with safe distance flown.
+        if decision.zone in (SAFE, BLIND):
+            self.offset *= math.exp(-cfg.cruise * dt / cfg.offset_decay_m)
+        else:
+            self.offset += decision.side * cfg.offset_rate * max(decision.urgency, 0.3) * dt
+        self.offset = max(-room, min(room, self.offset))
+        # Out of room on the chosen side and still blocked: try the other side.
+        if decision.zone not in (SAFE, BLIND) and decision.side * self.offset >= room - 0.02:
+            self._cornered_s += dt
+            if self._cornered_s > cfg.flip_after_s:
+                self.arbiter.side = -decision.side
+                self._cornered_s = 0.0
+        else:
+            self._cornered_s = 0.0
+
+        # Heading: down the leg, turned toward the free side while avoiding.
+        # The bias fades as the offset uses up the room on that side: turned toward a wall
+        # it would only see the wall.
+        spare = (room - decision.side * self.offset) / room if room > 0 else 0.0
+        bias = math.radians(cfg.max_bias_deg) * decision.side * decision.urgency * fade * \
+            min(1.0, max(0.0, spare))
+        heading_error = math.degrees(wrap(prog.heading + bias - math.radians(pose.yaw)))
+        yaw_rate = max(-cfg.yaw_rate_max, min(cfg.yaw_rate_max, cfg.yaw_gain * heading_error))
+        leg_error = abs(math.degrees(wrap(prog.heading - math.radians(pose.yaw))))
+
+        # Speed along the leg.
+        end_speed = 0.0 if self.follower.last_leg else (
+            cfg.cruise if math.degrees(self.follower.turn_after()) < cfg.corner_deg
+            else cfg.corner_speed)
+        to_go = max(prog.left_on_leg, 0.0)
+        speed = min(cfg.cruise * decision.speed_scale,
+                    math.sqrt(end_speed ** 2 + 2 * cfg.accel * to_go))
+        if leg_error > cfg.heading_gate_deg + cfg.max_bias_deg * abs(decision.side):
+            speed = min(speed, 0.0)  # turn first (backing off is still allowed)
+        elif speed > 0:
+            speed *= max(0.0, math.cos(math.radians(leg_error)))
+        arrived = self.follower.last_leg and prog.left_on_leg < cfg.arrive_m
+        if arrived or (self.follower.last_leg and prog.left_on_leg < 0):
+            speed = min(speed, 0.0) if not arrived else 0.0
+            if prog.left_on_leg < 0:  # overshot: come back
+                speed = max(-0.2, cfg.cross_gain * prog.left_on_leg)
+
+        lateral = -cfg.cross_gain * (prog.cross - self.offset)
+        lateral = max(-cfg.lateral_max, min(cfg.lateral_max, lateral))
+
+        # Map-frame velocity → body frame.
+        h, yaw = prog.heading, math.radians(pose.yaw)
+        wx = speed * math.cos(h) - lateral * math.sin(h)
+        wy = speed * math.sin(h) + lateral * math.cos(h)
+        vx = wx * math.cos(yaw) + wy * math.sin(yaw)
+        vy = -wx * math.sin(yaw) + wy * math.cos(yaw)
+        return Command(vx, vy, yaw_rate, prog, decision, self.offset, arrived)

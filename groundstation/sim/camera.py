@@ -1,0 +1,119 @@
+"""The simulated FPV camera: the drone's forward view rendered from the MuJoCo world at a
+fixed frame rate, with the analog-video artefacts a 5.8 GHz link adds, and the exact window
+distances attached (``Frame.truth``) for training labels and the oracle perception.
+
+Rendering runs on a dedicated thread (an OpenGL context belongs to one thread); on the
+lockstep clock that work holds simulated time, so a frame shows the world at its timestamp.
+"""
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import contextlib
+import math
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..camera import FrameSource
+from ..types import Frame, WindowDistances
+from .dynamics import G
+
+
+@dataclass(frozen=True)
+class Artefacts:
+    """Analog FPV video artefacts. Zero turns each off; ``Artefacts.none()`` is a clean camera."""
+    noise: float = 6.0  # std of per-pixel Gaussian noise, 0–255 levels
+    blur: float = 0.6  # Gaussian blur sigma, pixels
+    colour_shift: float = 6.0  # max per-channel offset, levels (drawn per frame)
+    chroma_offset: int = 1  # pixels the colour planes slip horizontally (analog chroma delay)
+    dropout: float = 0.01  # chance a frame is torn: a band of lines replaced by noise
+    black: float = 0.0  # chance a frame is lost to black (signal gone)
+
+    @classmethod
+    def none(cls) -> "Artefacts":
+        return cls(0.0, 0.0, 0.0, 0, 0.0, 0.0)
+
+    def apply(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        if self.black and rng.random() < self.black:
+            return np.zeros_like(image)
+        out = image
+        if self.blur > 0:
+            out = cv2.GaussianBlur(out, (0, 0), self.blur)
+        if self.chroma_offset:
+            out = out.copy()
+            out[:, :, 0] = np.roll(out[:, :, 0], self.chroma_offset, axis=1)
+            out[:, :, 2] = np.roll(out[:, :, 2], -self.chroma_offset, axis=1)
+        if self.noise > 0 or self.colour_shift > 0:
+            f = out.astype(np.float32)
+            if self.colour_shift > 0:
+                f += rng.uniform(-self.colour_shift, self.colour_shift, 3).astype(np.float32)
+            if self.noise > 0:
+                f += rng.normal(0.0, self.noise, f.shape).astype(np.float32)
+            out = np.clip(f, 0, 255).astype(np.uint8)
+        if self.dropout and rng.random() < self.dropout:
+            h = out.shape[0]
+            y0 = int(rng.integers(0, h))
+            y1 = min(h, y0 + int(rng.integers(2, max(3, h // 6))))
+            out = out.copy()
+            out[y0:y1] = rng.integers(0, 256, out[y0:y1].shape, dtype=np.uint8)
+        return out
+
+
+class SimCamera(FrameSource):
+    """Renders ``world`` from the true pose of ``sim`` every 1/``fps`` s of loop time."""
+
+    def __init__(self, world, sim, *, fps: float = 15.0, artefacts: Artefacts = Artefacts(),
+                 seed: int = 0):
+        self.name = "sim-fpv"
+        super().__init__()
+        self.world, self.sim, self.fps = world, sim, fps
+        self.artefacts = artefacts
+        self.rng = np.random.default_rng([seed, 3])
+        self._task: asyncio.Task | None = None
+        self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="render")
+        self.render_s: list[float] = []  # wall time per frame (render + artefacts)
+        self.faults = None  # fault injection hook (camera freeze, black, disconnect)
+
+    async def start(self) -> None:
+        self._task = asyncio.create_task(self._run(), name="sim-camera")
+
+    def capture(self) -> tuple[np.ndarray, WindowDistances, float]:
+        """One frame now: (BGR image, exact window distances, wall seconds it took)."""
+        started = time.perf_counter()
+        b, t = self.sim.body, self.sim.t
+        # The camera is fixed to the frame: it pitches and rolls with the acceleration.
+        yaw = math.radians(b.yaw)
+        a_fwd = b.ax * math.cos(yaw) + b.ay * math.sin(yaw)
+        a_left = -b.ax * math.sin(yaw) + b.ay * math.cos(yaw)
+        pitch = -math.degrees(math.atan2(a_fwd, G)) if b.motors else 0.0
+        roll = math.degrees(math.atan2(a_left, G)) if b.motors else 0.0
+        rgb = self.world.render(b.x, b.y, b.z, b.yaw, pitch, roll)
+        image = self.artefacts.apply(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), self.rng)
+        left, centre, right = self.world.window_distances(b.x, b.y, b.z, b.yaw)
+        return image, WindowDistances(t, left, centre, right, "simulator"), \
+            time.perf_counter() - started
+
+    async def _run(self) -> None:
+        loop, period = asyncio.get_running_loop(), 1.0 / self.fps
+        due = loop.time()
+        while True:
+            t = loop.time()
+            image, truth, took = await loop.run_in_executor(self._pool, self.capture)
+            self.render_s.append(took)
+            self.count += 1
+            self._note_picture(t, image)
+            self.frames.publish(Frame(t, image, self.count, self.name,
+                                      WindowDistances(t, *truth.as_tuple(), "simulator")))
+            due += period
+            await asyncio.sleep(max(0.0, due - loop.time()))
+
+    async def close(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+        await asyncio.get_running_loop().run_in_executor(self._pool, self.world.close)
+        self._pool.shutdown(wait=True)

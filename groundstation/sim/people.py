@@ -1,0 +1,147 @@
+"""Walking people for the simulated world: an articulated figure (torso, head with a face in
+front and hair behind, swinging arms and legs, feet pointing forward) that walks a polyline
+path back and forth at a set speed.
+
+The figure's root is a MuJoCo mocap body placed each step; the limbs hang from hinge joints
+whose angles follow the gait. Nothing is integrated: the pose is a function of time, so a
+person is where the same time says on every run.
+"""
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import numpy as np
+
+STRIDE = 1.4  # m per gait cycle (two steps) at walking speed
+HIP_SWING = 0.45  # rad
+ARM_SWING = 0.35  # rad
+
+
+@dataclass(frozen=True)
+class Appearance:
+    height: float  # m
+    shoulders: float  # m, half width
+    skin: tuple[float, float, float]
+    hair: tuple[float, float, float]
+    shirt: tuple[float, float, float]
+    trousers: tuple[float, float, float]
+    shoes: tuple[float, float, float]
+
+    @classmethod
+    def random(cls, rng: np.random.Generator) -> "Appearance":
+        tone = rng.uniform(0.25, 1.0)
+        skin = (0.55 + 0.4 * tone, 0.35 + 0.4 * tone, 0.25 + 0.35 * tone)
+        hair = tuple(float(v) for v in rng.choice(
+            [(0.08, 0.05, 0.03), (0.3, 0.18, 0.08), (0.65, 0.5, 0.25), (0.5, 0.5, 0.5),
+             (0.15, 0.1, 0.1)]) * rng.uniform(0.8, 1.2))
+        return cls(float(rng.uniform(1.55, 1.95)), float(rng.uniform(0.17, 0.23)), skin, hair,
+                   tuple(rng.uniform(0.05, 0.95, 3)), tuple(rng.uniform(0.05, 0.6, 3)),
+                   tuple(rng.uniform(0.02, 0.4, 3)))
+
+
+class Walker:
+    """One person on a path, walked forward then back (a closed path just loops). The world
+    advances ``travelled``; a person waits while something (the drone) hovers just ahead,
+    as people do."""
+
+    def __init__(self, path, speed: float, appearance: Appearance, phase: float = 0.0):
+        self.path = np.asarray(path, dtype=float)
+        self.speed = float(speed)
+        self.look = appearance
+        seg = np.diff(self.path, axis=0)
+        self.seg_len = np.hypot(seg[:, 0], seg[:, 1])
+        self.cum = np.concatenate([[0.0], np.cumsum(self.seg_len)])
+        self.length = float(self.cum[-1])
+        self.offset = phase * 2 * self.length  # where on the (there and back) walk it starts
+        self.travelled = self.offset
+        self.aside = 0.0  # m to the left of the path (making way for the drone)
+        self.waited = 0.0  # s spent waiting for the drone to make way
+
+    def state(self, t: float) -> tuple[float, float, float, float]:
+        """(x, y, heading rad, gait phase rad) at time ``t`` of an unhindered walk."""
+        return self.at(self.offset + self.speed * t)
+
+    def at(self, travelled: float) -> tuple[float, float, float, float]:
+        """(x, y, heading rad, gait phase rad) after walking ``travelled`` metres."""
+        if self.length <= 0 or self.speed <= 0:
+            return float(self.path[0, 0]), float(self.path[0, 1]), 0.0, 0.0
+        s = travelled % (2 * self.length)
+        backwards = s > self.length
+        if backwards:
+            s = 2 * self.length - s
+        i = int(np.clip(np.searchsorted(self.cum, s, side="right") - 1, 0, len(self.seg_len) - 1))
+        u = (s - self.cum[i]) / max(self.seg_len[i], 1e-9)
+        p = self.path[i] + u * (self.path[i + 1] - self.path[i])
+        d = self.path[i + 1] - self.path[i]
+        heading = math.atan2(d[1], d[0]) + (math.pi if backwards else 0.0)
+        return float(p[0]), float(p[1]), heading, 2 * math.pi * travelled / STRIDE
+
+    def turn_around(self) -> None:
+        """Walk back the way they came from where they stand."""
+        if self.length > 0:
+            s = self.travelled % (2 * self.length)
+            self.travelled += 2 * self.length - 2 * s
+            self.aside = -self.aside  # the same side of the corridor, seen the other way
+
+    def joint_angles(self, phase: float) -> dict[str, float]:
+        swing = math.sin(phase)
+        return {"hip_l": HIP_SWING * swing, "hip_r": -HIP_SWING * swing,
+                "shoulder_l": -ARM_SWING * swing, "shoulder_r": ARM_SWING * swing,
+                "knee_l": 0.5 * max(0.0, -math.cos(phase)), "knee_r": 0.5 * max(0.0, math.cos(phase))}
+
+
+def _rgba(c) -> str:
+    return f"{c[0]:.3f} {c[1]:.3f} {c[2]:.3f} 1"
+
+
+def figure_xml(parent: ET.Element, name: str, look: Appearance) -> None:
+    """Append the person's body tree to ``parent`` (the worldbody). Body frame: x forward,
+    y left, z up, origin on the floor between the feet."""
+    s = look.height / 1.75
+    hip_z, shoulder_z, head_z = 0.92 * s, 1.45 * s, 1.63 * s
+    leg, shin, arm = 0.46 * s, 0.44 * s, 0.6 * s
+    root = ET.SubElement(parent, "body", name=name, mocap="true")
+
+    def geom(body, **kw):
+        kw.setdefault("contype", "0")
+        kw.setdefault("conaffinity", "1")
+        kw.setdefault("group", "1")
+        ET.SubElement(body, "geom", **kw)
+
+    geom(root, type="box", size=f"0.11 {look.shoulders:.3f} {0.27 * s:.3f}",
+         pos=f"0 0 {(hip_z + shoulder_z) / 2 + 0.02:.3f}", rgba=_rgba(look.shirt))
+    geom(root, type="box", size=f"0.1 {look.shoulders * 0.8:.3f} 0.06",
+         pos=f"0 0 {hip_z:.3f}", rgba=_rgba(look.trousers))
+    geom(root, type="capsule", size="0.05", fromto=f"0 0 {shoulder_z:.3f} 0 0 {head_z - 0.08:.3f}",
+         rgba=_rgba(look.skin))
+    geom(root, type="sphere", size=f"{0.105 * s:.3f}", pos=f"0 0 {head_z:.3f}",
+         rgba=_rgba(look.skin))
+    # Hair covers the back and the top of the head, so front and back look different.
+    geom(root, type="ellipsoid", size=f"{0.09 * s:.3f} {0.108 * s:.3f} {0.1 * s:.3f}",
+         pos=f"{-0.03 * s:.3f} 0 {head_z + 0.02 * s:.3f}", rgba=_rgba(look.hair))
+    for side, dy in (("l", 0.035), ("r", -0.035)):
+        geom(root, type="sphere", size="0.014", pos=f"{0.095 * s:.3f} {dy * s:.3f} {head_z + 0.02:.3f}",
+             rgba="0.05 0.05 0.08 1")
+    geom(root, type="box", size="0.02 0.012 0.02", pos=f"{0.105 * s:.3f} 0 {head_z - 0.01:.3f}",
+         rgba=_rgba(tuple(0.9 * c for c in look.skin)))
+    for side, sign in (("l", 1), ("r", -1)):
+        thigh = ET.SubElement(root, "body", name=f"{name}_thigh_{side}",
+                              pos=f"0 {sign * 0.1 * s:.3f} {hip_z:.3f}")
+        ET.SubElement(thigh, "joint", name=f"{name}_hip_{side}", type="hinge", axis="0 1 0")
+        geom(thigh, type="capsule", size=f"{0.07 * s:.3f}", fromto=f"0 0 0 0 0 {-leg:.3f}",
+             rgba=_rgba(look.trousers))
+        lower = ET.SubElement(thigh, "body", name=f"{name}_shin_{side}", pos=f"0 0 {-leg:.3f}")
+        ET.SubElement(lower, "joint", name=f"{name}_knee_{side}", type="hinge", axis="0 1 0")
+        geom(lower, type="capsule", size=f"{0.055 * s:.3f}", fromto=f"0 0 0 0 0 {-shin:.3f}",
+             rgba=_rgba(look.trousers))
+        geom(lower, type="box", size=f"{0.13 * s:.3f} 0.045 0.035",
+             pos=f"{0.06 * s:.3f} 0 {-shin - 0.005:.3f}", rgba=_rgba(look.shoes))
+        upper = ET.SubElement(root, "body", name=f"{name}_arm_{side}",
+                              pos=f"0 {sign * (look.shoulders + 0.04):.3f} {shoulder_z - 0.03:.3f}")
+        ET.SubElement(upper, "joint", name=f"{name}_shoulder_{side}", type="hinge", axis="0 1 0")
+        geom(upper, type="capsule", size=f"{0.045 * s:.3f}", fromto=f"0 0 0 0 0 {-arm:.3f}",
+             rgba=_rgba(look.shirt))
+        geom(upper, type="sphere", size=f"{0.045 * s:.3f}", pos=f"0 0 {-arm - 0.03:.3f}",
+             rgba=_rgba(look.skin))

@@ -1,0 +1,430 @@
+"""The simulated building, built in MuJoCo from a corridor map.
+
+Walls are thin boxes along the boundary of the free space (the union of the map's corridor
+and room rectangles): each rectangle edge is cut where other rectangles cross it, and a piece
+becomes wall where the space just outside it is not free. Floor, ceiling, the map's obstacles
+(plus any the caller adds) and the walking people complete the scene; textures and lights come
+from :class:`~groundstation.sim.looks.Look` and vary with the seed.
+
+MuJoCo does three jobs here, each the way its makers intend: ``mj_collision`` finds the drone
+touching anything (a crash), ``mj_multiRay`` casts the exact ranges (Multi-ranger and the
+camera windows' labels), and the offscreen renderer draws the FPV camera's view. The physics of
+the drone is the Crazyflie simulator's; MuJoCo's model only holds where things are.
+"""
+from __future__ import annotations
+
+import math
+import os
+import threading
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen, no display needed; must precede the import
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ..maps import CorridorMap, Obstacle  # noqa: E402
+from .looks import Look  # noqa: E402
+from .people import Appearance, Walker, figure_xml  # noqa: E402
+
+WALL_THICKNESS = 0.1  # m
+DRONE_RADIUS = 0.07  # m: a Crazyflie 2.1 with propellers spans about 13 cm
+DRONE_HALF_HEIGHT = 0.02
+PEOPLE_UPDATE_S = 0.02  # people move in 20 ms steps (a 1.1 m/s walker moves 2 cm)
+NO_HIT = math.inf
+# How people make way for a drone ahead of them (m, m/s): within YIELD_* they step up to
+# STEP_ASIDE off their path at SIDESTEP_SPEED; within WAIT_* they stop walking.
+YIELD_AHEAD, YIELD_ASIDE, STEP_ASIDE, SIDESTEP_SPEED = 3.0, 0.9, 0.55, 0.5
+WAIT_AHEAD, WAIT_ASIDE = 1.2, 0.55
+KEEP_ASIDE_NEAR = 1.5  # m: a person stays off their path while the drone is this close
+PATIENCE_S = 4.0  # s a person waits for the drone before turning back
+MAX_LIGHTS = 6  # lamps lit per rendered frame, the nearest to the camera
+GROUP_STATIC, GROUP_PEOPLE, GROUP_DRONE = 0, 1, 3
+SEEN_BY_RAYS = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """The FPV camera: image size, horizontal field of view, mount (tilt up, metres forward)."""
+    width: int = 256
+    height: int = 160
+    hfov_deg: float = 90.0
+    tilt_deg: float = 0.0
+    forward: float = 0.03
+    up: float = 0.015
+
+    @property
+    def fovy_deg(self) -> float:
+        half = math.radians(self.hfov_deg) / 2
+        return math.degrees(2 * math.atan(math.tan(half) * self.height / self.width))
+
+    def column_angles(self, step: int = 2) -> np.ndarray:
+        """Horizontal angle (rad, left positive) of the ray through every ``step``-th pixel
+        column's centre, left to right."""
+        f = (self.width / 2) / math.tan(math.radians(self.hfov_deg) / 2)
+        u = np.arange(step / 2, self.width, step)
+        return -np.arctan((u - self.width / 2) / f)
+
+
+# ---------------------------------------------------------------------- free-space geometry
+def _rectangles(m: CorridorMap) -> list[np.ndarray]:
+    """Every free rectangle as its four corners, counter-clockwise."""
+    rects = []
+    for c in m.corridors:
+        (x0, y0), (x1, y1) = c.ends
+        length = math.dist(c.ends[0], c.ends[1])
+        u = np.array([(x1 - x0) / length, (y1 - y0) / length]) if length > 0 else np.array([1.0, 0])
+        n = np.array([-u[1], u[0]])
+        h = c.width / 2
+        p0, p1 = np.array([x0, y0]) - u * h, np.array([x1, y1]) + u * h
+        rects.append(np.array([p0 - n * h, p1 - n * h, p1 + n * h, p0 + n * h]))
+    for r in m.rooms:
+        (cx, cy), (sx, sy) = r.center, r.size
+        rects.append(np.array([[cx - sx / 2, cy - sy / 2], [cx + sx / 2, cy - sy / 2],
+                               [cx + sx / 2, cy + sy / 2], [cx - sx / 2, cy + sy / 2]]))
+    return rects
+
+
+def _clip(a: np.ndarray, b: np.ndarray, poly: np.ndarray) -> tuple[float, float] | None:
+    """The parameter interval of segment a→b inside convex CCW ``poly`` (Cyrus–Beck)."""
+    t0, t1, d = 0.0, 1.0, b - a
+    for i in range(len(poly)):
+        q, e = poly[i], poly[(i + 1) % len(poly)] - poly[i]
+        out = np.array([e[1], -e[0]])  # outward normal of a CCW edge
+        num, den = -float(out @ (a - q)), float(out @ d)
+        if abs(den) < 1e-12:
+            if num < 0:
+                return None
+            continue
+        t = num / den
+        if den < 0:
+            t0 = max(t0, t)
+        else:
+            t1 = min(t1, t)
+        if t0 > t1:
+            return None
+    return t0, t1
+
+
+def wall_segments(m: CorridorMap, probe: float = 0.02) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Boundary pieces of the free space as (start, end, outward unit normal)."""
+    rects = _rectangles(m)
+    walls = []
+    for k, rect in enumerate(rects):
+        for i in range(4):
+            a, b = rect[i], rect[(i + 1) % 4]
+            d = b - a
+            length = float(np.hypot(*d))
+            if length < 1e-9:
+                continue
+            out = np.array([d[1], -d[0]]) / length
+            cuts = {0.0, 1.0}
+            for j, other in enumerate(rects):
+                if j != k and (span := _clip(a, b, other)) is not None:
+                    cuts.update(min(max(t, 0.0), 1.0) for t in span)
+            cuts = sorted(cuts)
+            run = None
+            for t0, t1 in zip(cuts, cuts[1:]):
+                if t1 - t0 < 1e-9:
+                    continue
+                mid = a + d * (t0 + t1) / 2 + out * probe
+                is_wall = not m.is_free(float(mid[0]), float(mid[1]))
+                if is_wall:
+                    run = (run[0], t1) if run else (t0, t1)
+                elif run:
+                    walls.append((a + d * run[0], a + d * run[1], out))
+                    run = None
+            if run:
+                walls.append((a + d * run[0], a + d * run[1], out))
+    return walls
+
+
+# ---------------------------------------------------------------------- the MuJoCo scene
+def _quat_from_euler(yaw: float, pitch: float = 0.0, roll: float = 0.0) -> np.ndarray:
+    """(w, x, y, z) of a z-y-x rotation, radians (pitch positive = nose up)."""
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    cp, sp = math.cos(-pitch / 2), math.sin(-pitch / 2)  # MuJoCo's y axis points left
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+
+
+class MapWorld:
+    """The building of map ``m`` as seed ``seed`` dresses it.
+
+    ``obstacles``: extra boxes beside the map's own (the evaluator places random ones);
+    ``people``: override the map's walkers (a list of (path, speed)); ``camera``: the FPV
+    camera's :class:`CameraSpec`. Implements the simulator's ``World`` protocol
+    (``advance_to``, ``collision``, ``ranges``) and renders the camera.
+    """
+
+    def __init__(self, m: CorridorMap, seed: int = 0, *, obstacles: list[Obstacle] = (),
+                 people: list[tuple] | None = None, camera: CameraSpec = CameraSpec()):
+        self.map = m
+        self.seed = seed
+        self.camera = camera
+        self.obstacles = list(m.obstacles) + list(obstacles)
+        self.look = Look.random(seed, m.bounds(), m.ceiling, len(self.obstacles))
+        rng = np.random.default_rng([seed, 11])
+        specs = people if people is not None else [(p.path, p.speed) for p in m.people]
+        self.walkers = [Walker(path, speed, Appearance.random(rng), float(rng.random()))
+                        for path, speed in specs]
+        self.walls = wall_segments(m)
+        self.model = mujoco.MjModel.from_xml_string(self._mjcf(), assets=self.look.textures)
+        self.data = mujoco.MjData(self.model)
+        self._drone_body = self.model.body("drone").id
+        self._drone_qpos = self.model.jnt_qposadr[self.model.joint("drone").id]
+        self._drone_geom = self.model.geom("drone").id
+        self._walker_mocap = [self.model.body_mocapid[self.model.body(f"person{i}").id]
+                              for i in range(len(self.walkers))]
+        self._walker_joints = [{j: self.model.jnt_qposadr[self.model.joint(f"person{i}_{j}").id]
+                                for j in ("hip_l", "hip_r", "knee_l", "knee_r", "shoulder_l",
+                                          "shoulder_r")} for i in range(len(self.walkers))]
+        self._lock = threading.RLock()
+        self._local = threading.local()
+        self._people_t = -math.inf
+        self.t = 0.0
+        self.drone_xyz: tuple[float, float, float] | None = None  # where the drone last was
+        self._angles = camera.column_angles()
+        self.advance_to(0.0)
+
+    # -------------------------------------------------------------- building
+    def _mjcf(self) -> str:
+        m, look, cam = self.map, self.look, self.camera
+        root = ET.Element("mujoco", model=m.name)
+        ET.SubElement(root, "compiler", angle="radian")
+        ET.SubElement(root, "option", timestep="0.005", gravity="0 0 0")
+        visual = ET.SubElement(root, "visual")
+        ET.SubElement(visual, "global", offwidth=str(max(640, cam.width)),
+                      offheight=str(max(480, cam.height)))
+        ET.SubElement(visual, "headlight", ambient=" ".join([f"{look.ambient:.3f}"] * 3),
+                      diffuse="0 0 0", specular="0 0 0")
+        ET.SubElement(visual, "quality", shadowsize="0", offsamples="0")  # no MSAA: ~2x faster
+        ET.SubElement(visual, "map", znear="0.01", zfar="60")
+        asset = ET.SubElement(root, "asset")
+        for file in look.textures:
+            name = file[:-4]
+            ET.SubElement(asset, "texture", name=name, type="2d", file=file)
+            metres = look.repeat[name][0]
+            ET.SubElement(asset, "material", name=name, texture=name, texuniform="true",
+                          texrepeat=f"{1 / metres:.3f} {1 / metres:.3f}", specular="0.1",
+                          shininess="0.2")
+        world = ET.SubElement(root, "worldbody")
+        x0, y0, x1, y1 = m.bounds()
+        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+        hx, hy = (x1 - x0) / 2 + 1, (y1 - y0) / 2 + 1
+        # The floor and ceiling: seen by the camera and rays, never a "collision" (the drone
+        # simulator judges floor contact itself, by impact speed).
+        ET.SubElement(world, "geom", name="floor", type="plane", size=f"{hx:.2f} {hy:.2f} 0.1",
+                      pos=f"{cx:.3f} {cy:.3f} 0", material="floor", contype="0", conaffinity="0")
+        ET.SubElement(world, "geom", name="ceiling", type="box",
+                      size=f"{hx:.2f} {hy:.2f} 0.05", pos=f"{cx:.3f} {cy:.3f} {m.ceiling + 0.05:.3f}",
+                      material="ceiling", contype="0", conaffinity="1")
+        for i, (a, b, out) in enumerate(self.walls):
+            d = b - a
+            length = float(np.hypot(*d))
+            u = d / length
+            ext = []
+            for end, sign in ((a, -1), (b, 1)):  # close outer corners, never poke into rooms
+                probe = end + sign * u * WALL_THICKNESS / 2 + out * WALL_THICKNESS / 2
+                ext.append(0.0 if m.is_free(float(probe[0]), float(probe[1])) else WALL_THICKNESS)
+            a2, b2 = a - u * ext[0], b + u * ext[1]
+            c = (a2 + b2) / 2 + out * WALL_THICKNESS / 2
+            half = float(np.hypot(*(b2 - a2))) / 2
+            ET.SubElement(world, "geom", name=f"wall{i}", type="box",
+                          size=f"{half:.4f} {WALL_THICKNESS / 2:.4f} {m.ceiling / 2:.4f}",
+                          pos=f"{c[0]:.4f} {c[1]:.4f} {m.ceiling / 2:.4f}",
+                          euler=f"0 0 {math.atan2(u[1], u[0]):.6f}", material="wall",
+                          contype="0", conaffinity="1")
+        for i, ob in enumerate(self.obstacles):
+            (ox0, oy0), (ox1, oy1) = ob.min, ob.max
+            ET.SubElement(world, "geom", name=f"obstacle{i}", type="box",
+                          size=f"{(ox1 - ox0) / 2:.4f} {(oy1 - oy0) / 2:.4f} {ob.height / 2:.4f}",
+                          pos=f"{(ox0 + ox1) / 2:.4f} {(oy0 + oy1) / 2:.4f} {ob.height / 2:.4f}",
+                          material=f"obstacle{i}", contype="0", conaffinity="1")
+        for light in look.lights:
+            kw = dict(pos=" ".join(f"{v:.3f}" for v in light.pos),
+                      diffuse=" ".join(f"{v:.3f}" for v in light.diffuse), castshadow="false",
+                      specular="0.05 0.05 0.05")
+            if light.directional:
+                kw.update(directional="true", dir=" ".join(f"{-v:.3f}" for v in light.pos))
+            else:
+                kw.update(dir="0 0 -1", attenuation="1 0.05 0.02", cutoff="80", exponent="1")
+            ET.SubElement(world, "light", **kw)
+        for i, w in enumerate(self.walkers):
+            figure_xml(world, f"person{i}", w.look)
+        # A free joint, not a mocap body: MuJoCo never collides bodies welded to the world.
+        drone = ET.SubElement(world, "body", name="drone")
+        ET.SubElement(drone, "freejoint", name="drone")
+        ET.SubElement(drone, "geom", name="drone", type="cylinder",
+                      size=f"{DRONE_RADIUS} {DRONE_HALF_HEIGHT}", contype="1", conaffinity="0",
+                      group=str(GROUP_DRONE), rgba="0.2 0.2 0.2 1")
+        # MuJoCo cameras look along their -z with +y up: image right = drone -y, up = drone +z.
+        t = math.radians(cam.tilt_deg)
+        ET.SubElement(drone, "camera", name="fpv", pos=f"{cam.forward} 0 {cam.up}",
+                      xyaxes=f"0 -1 0 {-math.sin(t):.5f} 0 {math.cos(t):.5f}",
+                      fovy=f"{cam.fovy_deg:.4f}")
+        return ET.tostring(root, encoding="unicode")
+
+    # -------------------------------------------------------------- the World protocol
+    def advance_to(self, t: float) -> None:
+        """Move the people on to time ``t``. People treat the drone as people do: one that
+        hovers ahead of them makes them step aside (off their path, away from it, as far as
+        the corridor allows) and wait while it is right in front. Without a drone (datasets)
+        they simply walk."""
+        with self._lock:
+            dt = t - self._people_t
+            self.t = t
+            if 0 <= dt < PEOPLE_UPDATE_S:
+                return
+            self._people_t = t
+            dt = max(dt, 0.0) if math.isfinite(dt) else 0.0
+            d = self.data
+            for w, mocap, joints in zip(self.walkers, self._walker_mocap, self._walker_joints):
+                x, y, heading, _ = w.at(w.travelled)
+                along, aside = self._drone_relative(x, y, heading)
+                rel = aside - w.aside
+                target = w.aside if math.hypot(along, rel) < KEEP_ASIDE_NEAR else 0.0
+                if 0.0 < along < YIELD_AHEAD and abs(rel) < YIELD_ASIDE:
+                    target = STEP_ASIDE if rel < 0 else -STEP_ASIDE  # away from the drone
+                nx, ny = -math.sin(heading), math.cos(heading)
+                step = max(-SIDESTEP_SPEED * dt, min(SIDESTEP_SPEED * dt, target - w.aside))
+                new = w.aside + step
+                if abs(new) < abs(w.aside) or self.map.is_free(x + nx * new, y + ny * new,
+                                                               margin=0.3):
+                    w.aside = new
+                if not (0.0 < along < WAIT_AHEAD and abs(rel) < WAIT_ASIDE):
+                    w.travelled += w.speed * dt
+                    w.waited = 0.0
+                else:
+                    w.waited += dt
+                    if w.waited > PATIENCE_S:  # blocked for long: turn back, as people do
+                        w.turn_around()
+                        w.waited = 0.0
+                x, y, heading, phase = w.at(w.travelled)
+                d.mocap_pos[mocap] = (x - math.sin(heading) * w.aside,
+                                      y + math.cos(heading) * w.aside, 0.0)
+                d.mocap_quat[mocap] = _quat_from_euler(heading)
+                for name, angle in w.joint_angles(phase).items():
+                    d.qpos[joints[name]] = angle
+
+    def _drone_relative(self, x: float, y: float, heading: float) -> tuple[float, float]:
+        """The drone's position in a walker's frame: (ahead, to the left); far away if none."""
+        if self.drone_xyz is None or self.drone_xyz[2] < 0.05:
+            return math.inf, math.inf
+        dx, dy = self.drone_xyz[0] - x, self.drone_xyz[1] - y
+        return (dx * math.cos(heading) + dy * math.sin(heading),
+                -dx * math.sin(heading) + dy * math.cos(heading))
+
+    def people_states(self) -> list[tuple[float, float, float]]:
+        """(x, y, heading rad) of every person now."""
+        out = []
+        for w in self.walkers:
+            x, y, heading, _ = w.at(w.travelled)
+            out.append((x - math.sin(heading) * w.aside, y + math.cos(heading) * w.aside, heading))
+        return out
+
+    def _place_drone(self, x, y, z, yaw_rad=0.0, pitch=0.0, roll=0.0) -> None:
+        d = self.data
+        q = self._drone_qpos
+        d.qpos[q:q + 3] = (x, y, z)
+        d.qpos[q + 3:q + 7] = _quat_from_euler(yaw_rad, pitch, roll)
+        mujoco.mj_kinematics(self.model, d)
+
+    def collision(self, x: float, y: float, z: float) -> str | None:
+        with self._lock:
+            if z > self.map.ceiling - DRONE_HALF_HEIGHT:
+                return "hit the ceiling"
+            self.drone_xyz = (x, y, z)
+            self._place_drone(x, y, z)
+            mujoco.mj_collision(self.model, self.data)
+            d = self.data
+            if d.ncon == 0:  # only the drone's geom can make contacts (contype/conaffinity)
+                return None
+            geoms, dist = d.contact.geom[:d.ncon], d.contact.dist[:d.ncon]
+            for (g1, g2), gap in zip(geoms, dist):
+                if gap <= 0 and self._drone_geom in (g1, g2):
+                    other = int(g2 if g1 == self._drone_geom else g1)
+                    return f"hit {self._describe(other)} at ({x:.2f}, {y:.2f}, {z:.2f})"
+        return None
+
+    def _describe(self, geom: int) -> str:
+        name = self.model.geom(geom).name
+        body = self.model.body(self.model.geom_bodyid[geom]).name
+        if body.startswith("person"):
+            return "a person"
+        if name.startswith("wall"):
+            return "a wall"
+        if name.startswith("obstacle"):
+            return "an obstacle"
+        return name or "something"
+
+    def _cast(self, x, y, z, angles: np.ndarray, up: bool = False) -> np.ndarray:
+        vec = np.zeros((len(angles) + up, 3))
+        vec[:len(angles), 0], vec[:len(angles), 1] = np.cos(angles), np.sin(angles)
+        if up:
+            vec[-1, 2] = 1.0
+        n = len(vec)
+        geomid, dist = np.zeros(n, np.int32), np.zeros(n)
+        mujoco.mj_multiRay(self.model, self.data, np.array([x, y, z], float), vec.ravel(),
+                           SEEN_BY_RAYS, 1, self._drone_body, geomid, dist, None, n, 100.0)
+        dist[dist < 0] = NO_HIT
+        return dist
+
+    def ranges(self, x: float, y: float, z: float, yaw_deg: float) -> dict[str, float]:
+        """The Multi-ranger's five distances (front, back, left, right, up), metres."""
+        yaw = math.radians(yaw_deg)
+        with self._lock:
+            self._place_drone(x, y, z, yaw)
+            d = self._cast(x, y, z, yaw + np.array([0, math.pi, math.pi / 2, -math.pi / 2]), up=True)
+        return dict(zip(("front", "back", "left", "right", "up"), map(float, d)))
+
+    def window_distances(self, x: float, y: float, z: float, yaw_deg: float) -> tuple[float, float, float]:
+        """The three labels of NSIDORA: nearest surface along horizontal rays at the camera's
+        height through the left, centre and right windows' pixel columns. The windows overlap
+        as the network's feature windows do: columns [0, W/2), [W/4, 3W/4), [W/2, W)."""
+        yaw = math.radians(yaw_deg)
+        cx = x + self.camera.forward * math.cos(yaw)
+        cy = y + self.camera.forward * math.sin(yaw)
+        with self._lock:
+            self._place_drone(x, y, z, yaw)
+            dist = self._cast(cx, cy, z + self.camera.up, yaw + self._angles)
+        n = len(dist)
+        return (float(dist[:n // 2].min()), float(dist[n // 4:3 * n // 4].min()),
+                float(dist[n // 2:].min()))
+
+    # -------------------------------------------------------------- the camera
+    def render(self, x: float, y: float, z: float, yaw_deg: float, pitch_deg: float = 0.0,
+               roll_deg: float = 0.0) -> np.ndarray:
+        """The FPV camera's view from that pose: H×W×3 uint8 RGB. Each thread gets its own
+        renderer (an OpenGL context is current on one thread at a time)."""
+        renderer = getattr(self._local, "renderer", None)
+        if renderer is None:
+            renderer = self._local.renderer = mujoco.Renderer(
+                self.model, self.camera.height, self.camera.width)
+            opt = self._local.option = mujoco.MjvOption()
+            opt.geomgroup[GROUP_DRONE] = 0
+        with self._lock:
+            self._place_drone(x, y, z, math.radians(yaw_deg), math.radians(pitch_deg),
+                              math.radians(roll_deg))
+            self._light_nearest(x, y)
+            mujoco.mj_camlight(self.model, self.data)  # camera and light poses
+            renderer.update_scene(self.data, camera="fpv", scene_option=self._local.option)
+        return renderer.render()
+
+    def _light_nearest(self, x: float, y: float) -> None:
+        """Switch on only the lamps nearest the camera (each light costs render time; far
+        lamps add little through their attenuation). Directional light stays on."""
+        m = self.model
+        if m.nlight <= MAX_LIGHTS:
+            return
+        d2 = (m.light_pos[:, 0] - x) ** 2 + (m.light_pos[:, 1] - y) ** 2
+        d2[m.light_type == mujoco.mjtLightType.mjLIGHT_DIRECTIONAL] = -1.0
+        m.light_active[:] = 0
+        m.light_active[np.argsort(d2)[:MAX_LIGHTS]] = 1
+
+    def close(self) -> None:
+        renderer = getattr(self._local, "renderer", None)
+        if renderer is not None:
+            renderer.close()
+            self._local.renderer = None
