@@ -2,8 +2,8 @@
 papers the NSIDORA work builds on do it: three zones on the centre distance.
 
 - safe (centre ≥ ``safe``): cruise at full speed;
-- decision (``danger`` ≤ centre < ``safe``): slow down in proportion to the distance and
-  steer toward the side with more room;
+- decision (``danger`` ≤ centre < ``safe``): slow down in proportion to the distance (to a
+  creep, never to a standstill) and steer toward the side with more room;
 - danger (centre < ``danger``, or a side closer than ``side_danger``): hover (back off a
   little when very close) and turn and slide toward the freer side.
 
@@ -22,13 +22,17 @@ SAFE, DECISION, DANGER, BLIND = "safe", "decision", "danger", "blind"
 
 @dataclass(frozen=True)
 class Zones:
-    danger: float = 0.6  # m, centre distance below which the drone stops
+    # m, centre distance below which the drone stops. The centre window's edge reaches
+    # 0.45 tan 22.5° = 0.19 m to the side there: an obstacle's corner that far from the
+    # drone's centre (0.07 m radius) no longer stops it once it has moved aside.
+    danger: float = 0.45
     # m, centre distance from which it cruises. The centre window's edge rays (±22.5°) meet a
     # wall c metres to the side at 2.6 c: 1.5 m lets the drone fly 0.58 m from a wall
     # without the wall itself slowing it down.
     safe: float = 1.5
     side_danger: float = 0.35  # m, a side window this close pushes the drone away from it
-    back_off: float = 0.45  # m, centre distance below which it backs away slowly
+    back_off: float = 0.35  # m, centre distance below which it backs away slowly
+    creep: float = 0.25  # least fraction of cruise speed in the decision zone
     commit_s: float = 1.0  # s of safe flight before the chosen side is forgotten
 
 
@@ -69,4 +73,6 @@ class Arbiter:
             scale = -0.3 if centre < z.back_off else 0.0
             return Decision(DANGER, scale, self.side, 1.0)
         scale = (centre - z.danger) / (z.safe - z.danger)
-        return Decision(DECISION, scale, self.side, 1.0 - scale)
+        # A floor on the speed: the danger zone stops the drone anyway, and crawling at a few
+        # cm/s past a corner at the edge of the centre window gains nothing.
+        return Decision(DECISION, max(scale, z.creep), self.side, 1.0 - scale)

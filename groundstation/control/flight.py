@@ -87,7 +87,7 @@ class FlightController:
             self.offset += decision.side * cfg.offset_rate * max(decision.urgency, 0.3) * dt
         self.offset = max(-room, min(room, self.offset))
         # Out of room on the chosen side and still blocked: try the other side.
-        if decision.zone not in (SAFE, BLIND) and decision.side * self.offset >= room - 0.02:
+        if decision.zone not in (SAFE, BLIND) and decision.side * prog.cross >= room - 0.05:
             self._cornered_s += dt
             if self._cornered_s > cfg.flip_after_s:
                 self.arbiter.side = -decision.side

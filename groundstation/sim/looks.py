@@ -134,8 +134,11 @@ class Look:
         add("wall", WALLS, float(rng.uniform(1.0, 3.0)))
         add("floor", FLOORS, float(rng.uniform(0.8, 3.0)))
         add("ceiling", CEILINGS, float(rng.uniform(1.0, 2.5)))
-        for i in range(n_obstacles):
-            add(f"obstacle{i}", OBSTACLES, float(rng.uniform(0.3, 1.0)))
+        for i in range(n_obstacles):  # their own streams: adding a box changes nothing else
+            orng = np.random.default_rng([seed, 8, i])
+            maker = OBSTACLES[int(orng.integers(len(OBSTACLES)))]
+            textures[f"obstacle{i}.png"] = _finish(maker(orng))
+            repeat[f"obstacle{i}"] = (float(orng.uniform(0.3, 1.0)),) * 2
         x0, y0, x1, y1 = bounds
         warmth = rng.uniform(-0.12, 0.12)
         brightness = rng.uniform(0.35, 0.8)

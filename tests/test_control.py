@@ -1,0 +1,128 @@
+"""Arbitration zones, route following and the flight controller, without a drone."""
+import math
+
+import pytest
+
+from groundstation.control.avoidance import BLIND, DANGER, DECISION, SAFE, Arbiter, Zones
+from groundstation.control.flight import FlightConfig, FlightController
+from groundstation.control.route import RouteFollower
+from groundstation.maps import load_map
+from groundstation.planner import plan, tour
+from groundstation.types import Pose, WindowDistances
+
+
+def seen(left, centre, right, t=0.0):
+    return WindowDistances(t, left, centre, right, "test")
+
+
+def pose(x, y, yaw=0.0, t=0.0):
+    return Pose(t, x, y, 1.0, yaw, 0.0, 0.0, 0)
+
+
+def test_zones_follow_the_centre_distance():
+    z = Zones()
+    arb = Arbiter(z)
+    assert arb.decide(seen(3, 3, 3), 0.0).zone == SAFE
+    d = arb.decide(seen(3, (z.danger + z.safe) / 2, 2), 0.1)
+    assert d.zone == DECISION and d.speed_scale == pytest.approx(0.5) and d.urgency == pytest.approx(0.5)
+    assert d.side == 1.0  # more room on the left
+    d = arb.decide(seen(3, z.danger - 0.05, 2), 0.2)
+    assert d.zone == DANGER and d.speed_scale == 0.0
+    assert arb.decide(seen(3, z.back_off - 0.05, 2), 0.3).speed_scale < 0  # backs away
+
+
+def test_chosen_side_is_kept_until_safe_for_a_while():
+    arb = Arbiter(Zones(commit_s=1.0))
+    assert arb.decide(seen(2.0, 1.0, 1.5, 0.0), 0.0).side == 1.0
+    # The obstacle slides into the left window: the drone keeps going left.
+    assert arb.decide(seen(1.2, 1.0, 2.0, 0.2), 0.2).side == 1.0
+    arb.decide(seen(3, 3, 3, 0.5), 0.5)
+    assert arb.decide(seen(1.2, 1.0, 2.0, 0.9), 0.9).side == 1.0  # safe only briefly: still left
+    arb.decide(seen(3, 3, 3, 1.0), 1.0)
+    arb.decide(seen(3, 3, 3, 2.1), 2.1)
+    assert arb.decide(seen(1.2, 1.0, 2.0, 2.2), 2.2).side == -1.0  # forgotten: chooses afresh
+
+
+@pytest.mark.parametrize("left,right,side", [(0.25, 1.4, -1.0), (1.4, 0.25, 1.0)])
+def test_a_close_side_pushes_the_drone_away_from_it(left, right, side):
+    d = Arbiter().decide(seen(left, 3.0, right), 0.0)
+    assert d.side == side and d.zone == DECISION
+
+
+def test_stale_or_missing_view_means_no_forward_motion():
+    arb = Arbiter()
+    assert arb.decide(None, 0.0).zone == BLIND
+    assert arb.decide(seen(3, 3, 3, t=0.0), 1.0).zone == BLIND
+    assert arb.decide(seen(3, 3, 3, t=0.0), 1.0).speed_scale == 0.0
+
+
+def test_route_follower_switches_legs_near_their_ends():
+    m = load_map("maps/lab.yaml")
+    f = RouteFollower(plan(m, "room235"))
+    p = f.update(1.0, 0.2)
+    assert (p.leg, p.along, p.cross) == (0, pytest.approx(1.0), pytest.approx(0.2))
+    assert p.left_total == pytest.approx(19.0)
+    p = f.update(13.9, 0.0)  # reached the junction: now on the side corridor north
+    assert p.leg == 3 and p.heading == pytest.approx(math.pi / 2)
+    assert p.cross == pytest.approx(0.1) and p.left_on_leg == pytest.approx(6.0)
+
+
+def controller(cfg=FlightConfig()):
+    m = load_map("maps/lab.yaml")
+    return FlightController(plan(m, "room235"), config=cfg)
+
+
+def test_cruises_along_the_leg_when_the_way_is_clear():
+    c = controller()
+    cmd = c.step(pose(2.0, 0.0), seen(3, 3, 3), 0.0)
+    assert cmd.vx == pytest.approx(0.6, abs=1e-6) and cmd.vy == pytest.approx(0.0, abs=1e-6)
+    assert cmd.decision.zone == SAFE and not cmd.arrived
+    cmd = c.step(pose(2.0, 0.3, yaw=10.0), seen(3, 3, 3), 0.05)
+    assert cmd.yaw_rate < 0  # turns back to the leg's heading
+    assert cmd.vy < 0 or cmd.vx * math.sin(math.radians(10)) < 0.2  # and back to its centre line
+
+
+def test_obstacle_ahead_right_slows_and_moves_left():
+    c = controller()
+    t, cmd = 0.0, None
+    for _ in range(20):
+        cmd = c.step(pose(5.0, 0.0), seen(2.5, 1.05, 0.8, t), t)
+        t += 0.05
+    assert cmd.decision.zone == DECISION and cmd.decision.side == 1.0
+    assert 0.0 < cmd.vx < 0.6 * 0.6  # slowed in proportion
+    assert c.offset > 0.2 and cmd.vy > 0  # sliding to the left
+    assert cmd.yaw_rate > 0  # and looking into the gap
+    held = c.offset
+    for _ in range(10):  # the box left the view: the offset stays while it is passed
+        cmd = c.step(pose(5.5, held), seen(3, 3, 3, t), t)
+        t += 0.05
+    assert c.offset > 0.8 * held
+
+
+def test_blocked_at_the_edge_of_the_corridor_tries_the_other_side():
+    c = controller(FlightConfig(flip_after_s=1.0))
+    t = 0.0
+    for _ in range(200):
+        cmd = c.step(pose(5.0, c.offset), seen(1.0, 0.5, 0.9, t), t)
+        t += 0.05
+        if c.arbiter.side < 0:
+            break
+    assert c.arbiter.side == -1.0 and t < 6.0
+
+
+def test_turns_in_place_at_a_corner_and_arrives_at_the_goal():
+    c = controller()
+    cmd = c.step(pose(14.0, 0.0, yaw=0.0), seen(3, 3, 3), 0.0)
+    assert cmd.progress.leg == 3 and cmd.vx == pytest.approx(0.0, abs=0.05)
+    assert cmd.yaw_rate == pytest.approx(90.0)
+    cmd = c.step(pose(14.0, 5.9, yaw=90.0), seen(3, 3, 3), 0.05)
+    assert cmd.arrived and math.hypot(cmd.vx, cmd.vy) < 0.15
+
+
+def test_tour_visits_every_place_of_every_shipped_map():
+    for name in ("lab", "ring", "office"):
+        m = load_map(f"maps/{name}.yaml")
+        r = tour(m)
+        assert {p.id for p in r.places} == {p.id for p in m.places}
+        for a, b in zip(r.legs, r.legs[1:]):
+            assert a.end == b.start

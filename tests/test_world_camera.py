@@ -1,0 +1,253 @@
+"""The MuJoCo world built from a map, the simulated FPV camera and the OpenCV capture path."""
+import asyncio
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from groundstation.camera import CaptureCamera, parse_source
+from groundstation.errors import CameraError
+from groundstation.maps import Obstacle, load_map, parse_map
+from groundstation.sim import SimCrazyflie
+from groundstation.sim.camera import Artefacts, SimCamera
+from groundstation.sim.people import Appearance, Walker
+from groundstation.sim.world import DRONE_RADIUS, CameraSpec, MapWorld, wall_segments
+
+# A straight corridor along x: free for y in [-1, 1], x in [-1, 11]; a box on its right side.
+BOX = {"min": [6.0, -1.0], "max": [6.6, -0.3]}
+
+
+def corridor(obstacles=(), people=()):
+    return parse_map({
+        "name": "straight", "cruise_height": 1.0,
+        "places": [{"id": "a", "xy": [0, 0]}, {"id": "b", "xy": [10, 0]}],
+        "corridors": [{"between": ["a", "b"], "width": 2.0}],
+        "obstacles": [{"box": b, "height": 1.5} for b in obstacles],
+        "people": [{"path": p, "speed": 1.0} for p in people]}, "straight")
+
+
+def ray_to_scene(x, y, angle, boxes):
+    """Independent 2D ray caster for the straight corridor: walls at y = ±1 and x = -1, 11,
+    and axis-aligned boxes (slab method)."""
+    dx, dy = math.cos(angle), math.sin(angle)
+    hits = []
+    if dy > 1e-9:
+        hits.append((1 - y) / dy)
+    if dy < -1e-9:
+        hits.append((-1 - y) / dy)
+    if dx > 1e-9:
+        hits.append((11 - x) / dx)
+    if dx < -1e-9:
+        hits.append((-1 - x) / dx)
+    for (x0, y0), (x1, y1) in boxes:
+        lo, hi = -math.inf, math.inf
+        for p, d, a, b in ((x, dx, x0, x1), (y, dy, y0, y1)):
+            if abs(d) < 1e-12:
+                if not a <= p <= b:
+                    lo, hi = math.inf, -math.inf
+                continue
+            t0, t1 = sorted(((a - p) / d, (b - p) / d))
+            lo, hi = max(lo, t0), min(hi, t1)
+        if lo <= hi and hi > 0:
+            hits.append(max(lo, 0.0))
+    return min(hits)
+
+
+def test_walls_enclose_exactly_the_free_space():
+    m = load_map("maps/lab.yaml")
+    walls = wall_segments(m)
+    assert walls
+    for a, b, out in walls:
+        for u in (0.1, 0.5, 0.9):
+            p = a + (b - a) * u
+            inside, outside = p - out * 0.03, p + out * 0.03
+            assert m.is_free(*inside), (a, b)
+            assert not m.is_free(*outside), (a, b)
+    # The corner where the side corridor to room235 leaves the main one is open.
+    w = MapWorld(m, seed=0, people=[])
+    r = w.ranges(14.0, 0.0, 1.0, 90.0)  # at the junction, looking north up the side corridor
+    assert r["front"] > 5.0
+    assert r["right"] == pytest.approx(26.0 + 1.0 - 14.0, abs=0.01)  # east to the stairs' end wall
+    assert r["left"] == pytest.approx(14.0 + 1.25, abs=0.01)  # west to the dock room's wall
+    assert r["back"] == pytest.approx(1.0, abs=0.01)  # the main corridor's south wall
+    assert r["up"] == pytest.approx(m.ceiling - 1.0, abs=0.01)
+
+
+def test_ranges_are_exact_distances_to_the_geometry():
+    w = MapWorld(corridor(), seed=0)
+    r = w.ranges(3.0, 0.25, 1.0, 0.0)
+    assert r["left"] == pytest.approx(0.75, abs=1e-3)
+    assert r["right"] == pytest.approx(1.25, abs=1e-3)
+    assert r["front"] == pytest.approx(8.0, abs=1e-3)
+    assert r["back"] == pytest.approx(4.0, abs=1e-3)
+
+
+@pytest.mark.parametrize("pose", [(2.0, 0.0, 0.0), (4.5, 0.4, -10.0), (5.0, -0.5, 25.0),
+                                  (8.0, 0.2, 180.0)])
+def test_window_labels_agree_with_an_independent_ray_caster(pose):
+    x, y, yaw = pose
+    cam = CameraSpec()
+    w = MapWorld(corridor([BOX]), seed=0, camera=cam)
+    got = w.window_distances(x, y, 1.0, yaw)
+    cx, cy = x + cam.forward * math.cos(math.radians(yaw)), y + cam.forward * math.sin(math.radians(yaw))
+    boxes = [(tuple(BOX["min"]), tuple(BOX["max"]))]
+    dist = np.array([ray_to_scene(cx, cy, math.radians(yaw) + a, boxes) for a in cam.column_angles()])
+    n = len(dist)
+    want = (dist[:n // 2].min(), dist[n // 4:3 * n // 4].min(), dist[n // 2:].min())
+    assert got == pytest.approx(want, abs=0.005)
+
+
+def test_box_in_view_shows_where_the_labels_say():
+    """Rendered pixels and ray labels come from the same geometry: the columns where a box
+    changes the picture are the columns where it changes the ray distances."""
+    cam = CameraSpec()
+    with_box, without = MapWorld(corridor([BOX]), seed=3), MapWorld(corridor(), seed=3)
+    pose = (4.5, 0.0, 1.0, 0.0)
+    diff = np.abs(with_box.render(*pose).astype(int) - without.render(*pose).astype(int)).sum(axis=(0, 2))
+    changed_px = diff > 200
+    angles = cam.column_angles(step=1)
+    blocked = np.array([ray_to_scene(4.53, 0.0, a, [(tuple(BOX["min"]), tuple(BOX["max"]))])
+                        < ray_to_scene(4.53, 0.0, a, []) - 1e-6 for a in angles])
+    assert blocked.sum() > 10  # the box is in view, on the right
+    assert blocked[:128].sum() == 0
+    agree = (changed_px == blocked).mean()
+    assert agree > 0.95
+    centre = with_box.window_distances(*pose)[1]
+    assert centre < without.window_distances(*pose)[1]
+    assert centre == pytest.approx(1.5 / math.cos(math.radians(11.3)), abs=0.05)  # the box's face
+
+
+def test_frames_are_well_formed_and_vary_with_the_seed():
+    m = load_map("maps/lab.yaml")
+    frames = [MapWorld(m, seed=s).render(2.0, 0.0, 1.0, 0.0) for s in range(4)]
+    for f in frames:
+        assert f.shape == (160, 256, 3) and f.dtype == np.uint8
+        assert 25 < f.mean() < 235  # lit, not blank
+    means = [f.reshape(-1, 3).mean(axis=0) for f in frames]
+    assert min(np.abs(a - b).sum() for i, a in enumerate(means) for b in means[i + 1:]) > 3.0
+
+
+def test_collisions_name_what_was_hit():
+    w = MapWorld(corridor([BOX]), seed=0)
+    assert w.collision(3.0, 0.0, 1.0) is None
+    assert "obstacle" in w.collision(6.3, -0.6, 1.0)
+    assert w.collision(6.3, -0.6, 1.6) is None  # above the 1.5 m box
+    assert "wall" in w.collision(3.0, 1.0 - DRONE_RADIUS + 0.01, 1.0)
+    assert w.collision(3.0, 1.0 - DRONE_RADIUS - 0.01, 1.0) is None
+    assert "ceiling" in w.collision(3.0, 0.0, 2.59)
+
+
+def test_people_walk_their_path_with_swinging_limbs_and_make_way():
+    walker = Walker([[0, 0], [4, 0]], 1.0, Appearance.random(np.random.default_rng(0)))
+    x, y, heading, phase = walker.at(1.0)
+    assert (x, y, heading) == pytest.approx((1.0, 0.0, 0.0))
+    x, y, heading, _ = walker.at(5.0)  # there and back: 1 m back from the far end
+    assert (x, heading) == pytest.approx((3.0, math.pi))
+    a, b = walker.joint_angles(math.pi / 2), walker.joint_angles(-math.pi / 2)
+    assert a["hip_l"] == pytest.approx(-b["hip_l"]) and a["hip_l"] != 0
+    assert a["shoulder_l"] == pytest.approx(-a["hip_l"] * 0.35 / 0.45)  # arms swing against legs
+
+    w = MapWorld(corridor(people=[[[1, 0], [9, 0]]]), seed=0)
+    w.walkers[0].travelled = 1.0  # at x = 2 walking east
+    closest, widest = math.inf, 0.0
+    for k in range(1, 400):  # a drone hovering in their way
+        w.collision(4.2, 0.0, 1.0)
+        w.advance_to(k * 0.02)
+        px, py, _ = w.people_states()[0]
+        closest, widest = min(closest, math.hypot(px - 4.2, py)), max(widest, abs(py))
+    assert widest >= 0.5  # stepped aside...
+    assert closest > DRONE_RADIUS + 0.32  # ...and kept clear of the drone (shoulders + arms)
+    assert w.people_states()[0][0] > 4.2 or w.walkers[0].waited == 0  # and went on
+
+
+def test_face_and_back_of_a_person_look_different():
+    w = MapWorld(corridor(people=[[[4, 0], [4.001, 0]]]), seed=5)
+    w.walkers[0].speed = 0.0
+    w.advance_to(0.0)
+    w.data.mocap_quat[w._walker_mocap[0]] = (1, 0, 0, 0)  # back to the camera
+    facing_away = w.render(2.5, 0.0, 1.6, 0.0)
+    w.data.mocap_quat[w._walker_mocap[0]] = (0, 0, 0, 1)  # turned to face it
+    facing = w.render(2.5, 0.0, 1.6, 0.0)
+    head = (slice(55, 82), slice(112, 144))  # the head, 1.5 m ahead at eye height
+    assert np.abs(facing[head].astype(int) - facing_away[head].astype(int)).mean() > 8.0
+
+
+def test_artefacts_are_seeded_and_off_when_asked():
+    img = np.full((160, 256, 3), 128, np.uint8)
+    a = Artefacts(dropout=1.0)
+    one = a.apply(img, np.random.default_rng(1))
+    again = a.apply(img, np.random.default_rng(1))
+    assert np.array_equal(one, again)
+    assert not np.array_equal(one, img)
+    assert np.array_equal(Artefacts.none().apply(img, np.random.default_rng(1)), img)
+    assert not Artefacts(black=1.0).apply(img, np.random.default_rng(1)).any()
+
+
+def test_sim_camera_frames_carry_the_exact_labels_of_their_pose():
+    m = corridor([BOX])
+    world = MapWorld(m, seed=2)
+    sim = SimCrazyflie(seed=2, start=(4.0, 0.1, 1.0, 5.0), world=world)
+    cam = SimCamera(world, sim, artefacts=Artefacts.none())
+    image, truth, took = cam.capture()
+    assert image.shape == (160, 256, 3) and took > 0
+    assert truth.as_tuple() == pytest.approx(world.window_distances(4.0, 0.1, 1.0, 5.0))
+    noisy, _, _ = SimCamera(world, sim, artefacts=Artefacts(), seed=1).capture()
+    assert 1.0 < np.abs(noisy.astype(int) - image.astype(int)).mean() < 30.0
+    world.close()
+
+
+def _write_video(path, frames, fps=30.0):
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (64, 48))
+    assert out.isOpened()
+    for f in frames:
+        out.write(f)
+    out.release()
+
+
+def _read_all(source, **kw):
+    async def main():
+        cam = CaptureCamera(source, **kw)
+        await cam.start()
+        got, seen = [], 0
+        try:
+            while True:
+                try:
+                    frame = await asyncio.wait_for(cam.frames.next(seen), 1.0)
+                except TimeoutError:
+                    break
+                seen = cam.frames.version
+                got.append(frame)
+        finally:
+            health = cam.health(asyncio.get_running_loop().time())
+            await cam.close()
+        return got, health
+    return asyncio.run(main())
+
+
+def test_capture_reads_a_video_file_in_order_with_timestamps(tmp_path):
+    path = tmp_path / "flight.avi"
+    _write_video(path, [np.full((48, 64, 3), 10 * i, np.uint8) for i in range(20)], fps=60.0)
+    frames, health = _read_all(str(path))
+    assert len(frames) >= 15  # paced at the file's rate, a reader keeps up
+    assert [f.seq for f in frames] == sorted(f.seq for f in frames)
+    assert all(b.t > a.t for a, b in zip(frames, frames[1:]))
+    brightness = [float(f.image.mean()) for f in frames]
+    assert brightness == sorted(brightness) and brightness[-1] > 150
+    assert frames[0].image.shape == (48, 64, 3) and frames[0].truth is None
+    assert health.ended and health.frames == 20 and health.frozen_since is None
+
+
+def test_capture_detects_a_frozen_picture(tmp_path):
+    path = tmp_path / "frozen.avi"
+    moving = [np.full((48, 64, 3), 10 * i, np.uint8) for i in range(5)]
+    _write_video(path, moving + [moving[-1]] * 10, fps=60.0)
+    frames, health = _read_all(str(path))
+    assert health.frozen_since is not None
+    assert health.frozen_since == pytest.approx(frames[4].t, abs=0.05)
+
+
+def test_capture_that_does_not_open_says_so(tmp_path):
+    with pytest.raises(CameraError, match="cannot open camera"):
+        _read_all(str(tmp_path / "missing.avi"))
+    assert parse_source("0") == 0 and parse_source(" /dev/video2 ") == "/dev/video2"
