@@ -12,7 +12,6 @@ import logging
 import signal
 import sys
 import threading
-import time
 
 from . import __version__
 from .errors import GroundstationError, UsageError
@@ -58,9 +57,17 @@ def cmd_sim_serve(args) -> int:
     from .sim.crazyflie import SimCrazyflie
     from .sim.udp import UdpServer
 
+    worlds, start = [None] * args.count, (0.0, 0.0, 0.0, 0.0)
+    if args.map:
+        from .maps import load_map
+        from .sim.world import MapWorld
+        m = load_map(args.map)
+        worlds = [MapWorld(m, seed=args.seed + i) for i in range(args.count)]
+        start = (*m.start.xy, 0.0, 0.0)
     sims = [SimCrazyflie(seed=args.seed + i, flow_deck=not args.no_flow_deck,
                          multiranger=args.multiranger, battery_soc=args.battery,
-                         auto_reboot=True, name=f"cf{i}") for i in range(args.count)]
+                         auto_reboot=True, name=f"cf{i}", world=worlds[i], start=start)
+            for i in range(args.count)]
     try:
         server = UdpServer(sims, host=args.host, port=args.port).start()
     except OSError as e:
@@ -68,6 +75,7 @@ def cmd_sim_serve(args) -> int:
                          f"pick another --port or stop the program using it") from None
     decks = "Flow deck v2" if not args.no_flow_deck else "no Flow deck"
     decks += " + Multi-ranger" if args.multiranger else ""
+    decks += f", in {args.map}" if args.map else ""
     print(f"groundstation {__version__}: serving {args.count} simulated Crazyflie 2.1 "
           f"({decks}, seed {args.seed}) over UDP:", flush=True)
     for uri in server.uris:
@@ -206,6 +214,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="simulate a drone without its Flow deck")
     serve.add_argument("--multiranger", action="store_true",
                        help="simulate an attached Multi-ranger deck (range.* values)")
+    serve.add_argument("--map", metavar="FILE",
+                       help="fly in the world built from this corridor map (walls, obstacles, "
+                            "people: collisions crash the drone, the Multi-ranger sees them); "
+                            "the drone starts at the map's first place")
     serve.add_argument("--battery", type=_fraction, default=1.0,
                        help="battery charge at power-on, 0-1 (default 1.0)")
     serve.set_defaults(func=cmd_sim_serve)

@@ -317,10 +317,14 @@ SHIPPED_MAPS = Path(__file__).resolve().parent.parent / "maps"
 
 def load_map(path: str | Path) -> CorridorMap:
     """Load and validate a map file; raises MapError with a one-line message. A relative path
-    that does not exist is also looked for among the shipped maps (``maps/``)."""
+    that does not exist is also looked for among the shipped maps (``maps/``), with or without
+    its ``.yaml``: ``load_map("office")`` is the shipped office floor."""
     path = Path(path)
-    if not path.exists() and not path.is_absolute() and (SHIPPED_MAPS / path.name).exists():
-        path = SHIPPED_MAPS / path.name
+    if not path.exists() and not path.is_absolute():
+        for shipped in (SHIPPED_MAPS / path.name, SHIPPED_MAPS / f"{path.name}.yaml"):
+            if shipped.exists():
+                path = shipped
+                break
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -103,7 +103,7 @@ def test_blocked_at_the_edge_of_the_corridor_tries_the_other_side():
     c = controller(FlightConfig(flip_after_s=1.0))
     t = 0.0
     for _ in range(200):
-        cmd = c.step(pose(5.0, c.offset), seen(1.0, 0.5, 0.9, t), t)
+        c.step(pose(5.0, c.offset), seen(1.0, 0.5, 0.9, t), t)
         t += 0.05
         if c.arbiter.side < 0:
             break

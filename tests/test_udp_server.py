@@ -88,3 +88,29 @@ def test_scan_finds_server_and_garbage_is_survived():
         assert sim.stats["packets"] >= 1500
     finally:
         server.close()
+
+
+def test_serve_a_map_world_the_multiranger_sees_its_walls():
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "groundstation", "sim", "serve", "--port",
+                             str(port), "--map", "lab", "--multiranger"],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert "in lab" in proc.stdout.readline()
+        code = ("import asyncio\nfrom groundstation.drone import Drone\n"
+                "async def main():\n"
+                "    d = Drone()\n"
+                f"    await d.connect('udp://127.0.0.1:{port}', timeout=5)\n"
+                "    r = await asyncio.wait_for(d.telemetry.ranges_channel.next(), 3)\n"
+                "    print(r.left, r.right, r.back, r.up)\n"
+                "    await d.disconnect()\n"
+                "asyncio.run(main())\n")
+        out = subprocess.run([sys.executable, "-c", code], text=True, capture_output=True,
+                             timeout=60)
+        assert out.returncode == 0, out.stderr
+        left, right, back, up = map(float, out.stdout.split())
+        # At the dock, inside its 2.5 m room: walls 1.25 m away on three sides, ceiling 2.6 m.
+        assert (left, right, back, up) == pytest.approx((1.25, 1.25, 1.25, 2.6), abs=0.01)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)

@@ -8,7 +8,7 @@ import pytest
 
 from groundstation.camera import CaptureCamera, parse_source
 from groundstation.errors import CameraError
-from groundstation.maps import Obstacle, load_map, parse_map
+from groundstation.maps import load_map, parse_map
 from groundstation.sim import SimCrazyflie
 from groundstation.sim.camera import Artefacts, SimCamera
 from groundstation.sim.people import Appearance, Walker

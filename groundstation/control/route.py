@@ -53,7 +53,7 @@ class RouteFollower:
 
     def _progress(self, x: float, y: float) -> Progress:
         leg = self.current
-        (x0, y0), (x1, y1) = leg.start.xy, leg.end.xy
+        x0, y0 = leg.start.xy
         h = _heading(leg)
         ux, uy = math.cos(h), math.sin(h)
         along = (x - x0) * ux + (y - y0) * uy

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from typing import Callable, Protocol
 
 from .dynamics import CRASH_SPEED, G, TAU_XY, TAU_Z, Battery, Body, FlowEstimate, Target
-from .toc import LOG_TYPES, PARAM_TYPES, build_log_toc, build_param_toc, pack_value
+from .toc import LOG_TYPES, build_log_toc, build_param_toc, pack_value
 
 DT = 0.005  # physics step, s (200 Hz)
 PROTOCOL_VERSION = 12
