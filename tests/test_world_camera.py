@@ -72,6 +72,11 @@ def test_walls_enclose_exactly_the_free_space():
     assert r["left"] == pytest.approx(14.0 + 1.25, abs=0.01)  # west to the dock room's wall
     assert r["back"] == pytest.approx(1.0, abs=0.01)  # the main corridor's south wall
     assert r["up"] == pytest.approx(m.ceiling - 1.0, abs=0.01)
+    # Offices have doors on the corridor (3 cm out of the wall); junctions do not.
+    beside = w.ranges(4.0, 0.0, 1.0, 0.0)  # room231's door
+    assert sorted((beside["left"], beside["right"])) == pytest.approx([0.97, 1.0], abs=0.005)
+    assert "door" in w.collision(4.0, 0.97 - DRONE_RADIUS + 0.01, 1.0) or \
+        "door" in w.collision(4.0, -0.97 + DRONE_RADIUS - 0.01, 1.0)
 
 
 def test_ranges_are_exact_distances_to_the_geometry():

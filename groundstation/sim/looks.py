@@ -119,6 +119,7 @@ class Look:
     ambient: float
     lights: list[Light] = field(default_factory=list)
     people_seed: int = 0
+    wall_finishes: int = 1  # textures wall0 … wall{n-1}
 
     @classmethod
     def random(cls, seed: int, bounds: tuple[float, float, float, float], ceiling: float,
@@ -131,7 +132,10 @@ class Look:
             textures[f"{name}.png"] = _finish(maker(rng))
             repeat[name] = (metres, metres)
 
-        add("wall", WALLS, float(rng.uniform(1.0, 3.0)))
+        self_walls = int(rng.integers(1, 4))  # one to three wall finishes in the building
+        for k in range(self_walls):
+            add(f"wall{k}", WALLS, float(rng.uniform(1.0, 3.0)))
+        add("door", (wood, paint), float(rng.uniform(0.8, 2.0)))
         add("floor", FLOORS, float(rng.uniform(0.8, 3.0)))
         add("ceiling", CEILINGS, float(rng.uniform(1.0, 2.5)))
         for i in range(n_obstacles):  # their own streams: adding a box changes nothing else
@@ -161,4 +165,4 @@ class Look:
             az = rng.uniform(0, 2 * np.pi)
             lights.append(Light((np.cos(az), np.sin(az), 1.5), (k, k, k * 1.05), True))
         return cls(textures, repeat, float(rng.uniform(0.2, 0.45)), lights,
-                   int(rng.integers(1 << 30)))
+                   int(rng.integers(1 << 30)), self_walls)

@@ -220,6 +220,7 @@ class MapWorld:
         ET.SubElement(world, "geom", name="ceiling", type="box",
                       size=f"{hx:.2f} {hy:.2f} 0.05", pos=f"{cx:.3f} {cy:.3f} {m.ceiling + 0.05:.3f}",
                       material="ceiling", contype="0", conaffinity="1")
+        finish = np.random.default_rng([self.seed, 13])
         for i, (a, b, out) in enumerate(self.walls):
             d = b - a
             length = float(np.hypot(*d))
@@ -234,7 +235,17 @@ class MapWorld:
             ET.SubElement(world, "geom", name=f"wall{i}", type="box",
                           size=f"{half:.4f} {WALL_THICKNESS / 2:.4f} {m.ceiling / 2:.4f}",
                           pos=f"{c[0]:.4f} {c[1]:.4f} {m.ceiling / 2:.4f}",
-                          euler=f"0 0 {math.atan2(u[1], u[0]):.6f}", material="wall",
+                          euler=f"0 0 {math.atan2(u[1], u[0]):.6f}",
+                          material=f"wall{int(finish.integers(look.wall_finishes))}",
+                          contype="0", conaffinity="1")
+        for i, (centre, u, out) in enumerate(self._doors()):
+            # A door leaf standing 3 cm out of the wall, so rays and the camera both see it.
+            c = centre - out * 0.01
+            height = min(2.05, m.ceiling - 0.15)
+            ET.SubElement(world, "geom", name=f"door{i}", type="box",
+                          size=f"0.45 0.02 {height / 2:.3f}",
+                          pos=f"{c[0]:.4f} {c[1]:.4f} {height / 2:.3f}",
+                          euler=f"0 0 {math.atan2(u[1], u[0]):.6f}", material="door",
                           contype="0", conaffinity="1")
         for i, ob in enumerate(self.obstacles):
             (ox0, oy0), (ox1, oy1) = ob.min, ob.max
@@ -265,6 +276,33 @@ class MapWorld:
                       xyaxes=f"0 -1 0 {-math.sin(t):.5f} 0 {math.cos(t):.5f}",
                       fovy=f"{cam.fovy_deg:.4f}")
         return ET.tostring(root, encoding="unicode")
+
+    def _doors(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """A door on the nearest wall beside each place along a corridor (offices off the
+        corridor, as in the thesis's lab; not at junctions or rooms): (centre on the wall,
+        direction along it, outward normal)."""
+        doors = []
+        for p in self.map.places:
+            degree = sum(p.id in (c.a, c.b) for c in self.map.corridors)
+            if degree > 2 or any(r.around == p.id for r in self.map.rooms):
+                continue  # junctions and rooms have no door
+            q = np.array(p.xy)
+            best = None
+            for a, b, out in self.walls:
+                d = b - a
+                length = float(np.hypot(*d))
+                if length < 1.2:
+                    continue
+                u = d / length
+                s = float((q - a) @ u)
+                if not 0.6 <= s <= length - 0.6:
+                    continue
+                gap = float((a - q) @ out)
+                if 0 < gap < 1.6 and (best is None or gap < best[0]):
+                    best = (gap, a + u * s, u, out)
+            if best:
+                doors.append(best[1:])
+        return doors
 
     # -------------------------------------------------------------- the World protocol
     def advance_to(self, t: float) -> None:
@@ -355,6 +393,8 @@ class MapWorld:
             return "a person"
         if name.startswith("wall"):
             return "a wall"
+        if name.startswith("door"):
+            return "a door"
         if name.startswith("obstacle"):
             return "an obstacle"
         return name or "something"
