@@ -75,8 +75,8 @@ def test_walls_enclose_exactly_the_free_space():
     # Offices have doors on the corridor (3 cm out of the wall); junctions do not.
     beside = w.ranges(4.0, 0.0, 1.0, 0.0)  # room231's door
     assert sorted((beside["left"], beside["right"])) == pytest.approx([0.97, 1.0], abs=0.005)
-    assert "door" in w.collision(4.0, 0.97 - DRONE_RADIUS + 0.01, 1.0) or \
-        "door" in w.collision(4.0, -0.97 + DRONE_RADIUS - 0.01, 1.0)
+    assert beside["right"] == pytest.approx(0.97, abs=0.005)  # on the south wall
+    assert "a door" in w.collision(4.0, -0.97 + DRONE_RADIUS - 0.01, 1.0)
 
 
 def test_ranges_are_exact_distances_to_the_geometry():
