@@ -4,8 +4,8 @@
   USB video device, usually ``0``), a video file or a URL. A capture thread reads as fast as
   the source delivers and keeps only the latest frame, so a slow consumer skips frames instead
   of falling behind. Each frame is stamped when its read returned; dropped frames (gaps in
-  the device's frame counter or in time) and frozen frames (the same picture again and
-  again, as an analog receiver shows when it loses the signal) are counted.
+  the device's frame counter or in time), frozen frames (the same picture again and again)
+  and black frames (what many analog receivers show when they lose the signal) are detected.
 - ``groundstation.sim.camera.SimCamera``: the simulated FPV camera.
 
 Consumers read ``source.frames`` (a :class:`~groundstation.channels.Latest` channel) and
@@ -27,6 +27,7 @@ from .errors import CameraError
 from .types import Frame
 
 FROZEN_MIN_REPEATS = 3  # identical frames in a row before a picture counts as frozen
+DARK_LEVEL = 6.0  # mean grey level (0-255) below which a picture counts as black
 
 
 @dataclass(frozen=True, slots=True)
@@ -38,6 +39,7 @@ class CameraHealth:
     frozen_since: float | None  # time of the first of a run of identical frames, if frozen
     ended: bool  # a file reached its end, or a device stopped
     error: str = ""
+    dark_since: float | None = None  # time since the picture has been black (signal lost)
 
     def age(self, now: float) -> float:
         return float("inf") if self.last_frame_t is None else now - self.last_frame_t
@@ -57,6 +59,7 @@ class FrameSource:
         self._repeats = 0
         self._frozen_since: float | None = None
         self._first_repeat_t: float | None = None
+        self._dark_since: float | None = None
 
     async def start(self) -> None:
         raise NotImplementedError
@@ -67,11 +70,16 @@ class FrameSource:
     def health(self, now: float) -> CameraHealth:
         last = self.frames.value
         return CameraHealth(now, last.t if last else None, self.count, self.dropped,
-                            self._frozen_since, self.ended, self.error)
+                            self._frozen_since, self.ended, self.error, self._dark_since)
 
     def _note_picture(self, t: float, image: np.ndarray) -> None:
         """Frozen-picture detection on a cheap digest (a 16×10 thumbnail)."""
-        digest = cv2.resize(image, (16, 10), interpolation=cv2.INTER_AREA).tobytes()
+        thumb = cv2.resize(image, (16, 10), interpolation=cv2.INTER_AREA)
+        if thumb.mean() < DARK_LEVEL:
+            self._dark_since = self._dark_since if self._dark_since is not None else t
+        else:
+            self._dark_since = None
+        digest = thumb.tobytes()
         if digest == self._digest:
             self._repeats += 1
             if self._repeats >= FROZEN_MIN_REPEATS - 1 and self._frozen_since is None:

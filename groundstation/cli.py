@@ -48,6 +48,14 @@ def _number(low: float, high: float, *, above_low: bool = False):
     return parse
 
 
+def _fault(text: str):
+    from .sim.faults import parse
+    try:
+        return parse(text)
+    except UsageError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 _fraction = _number(0.0, 1.0)
 _seconds = _number(0.0, 3600.0, above_low=True)
 
@@ -123,18 +131,22 @@ def cmd_route(args) -> int:
 
 # ---------------------------------------------------------------------- fly
 def cmd_fly(args) -> int:
+    from .control.safety import SafetyConfig
     from .maps import load_map
     from .planner import plan
 
     m = load_map(args.map)
     route = plan(m, args.to, args.start)
     goal = m.place(args.to)
+    args.safety = SafetyConfig.load(args.safety) if args.safety else SafetyConfig()
     if not route.legs:
         print(f"{m.name}: already at {goal.id}; nothing to fly")
         return 0
     names = " → ".join(p.id for p in route.places)
     alias = f" ({goal.aliases[0]})" if goal.aliases else ""
     print(f"{m.name}: {names}{alias}, {route.length:.1f} m in {len(route.legs)} legs")
+    if args.inject and not args.dry_run:
+        raise UsageError("--inject needs --dry-run: faults are injected into the simulator")
     if not args.dry_run:
         if args.perception == "oracle":
             raise UsageError("--perception oracle exists only in the simulator: add --dry-run, "
@@ -158,7 +170,8 @@ def _fly_dry_run(args, m, route, goal) -> int:
                      camera=CameraSpec(hfov_deg=args.fov),
                      artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
                      config=FlightConfig(cruise=args.speed), realtime=args.realtime,
-                     limit_s=args.timeout)
+                     limit_s=args.timeout, faults=args.inject, mode=args.mode,
+                     safety=args.safety)
     speed = result.sim_time_s / max(result.wall_s, 1e-9)
     print(f"dry run: {result.sim_time_s:.1f} s simulated in {result.wall_s:.1f} s wall "
           f"({speed:.1f}× real time); the drone is {result.truth_miss_m:.2f} m from {goal.id}"
@@ -238,9 +251,11 @@ def build_parser() -> argparse.ArgumentParser:
                     "corridor on the Flow-deck position estimate while the camera's obstacle "
                     "distances slow and steer the drone, and land at PLACE. --dry-run flies "
                     "the same code against a simulated Crazyflie in a world built from the map.",
-        epilog="Exit codes: 0 landed at the place, 2 bad input (unknown place, bad map, no "
-               "route), 3 no connection / link lost, 4 pre-flight refused, 5 flight failed "
-               "(crash, timeout, landed elsewhere), 6 camera failed, 7 perception failed.")
+        epilog="Exit codes: 0 landed at the place; 2 bad input (unknown place, bad map, no "
+               "route); 3 link lost or degraded, no telemetry; 4 pre-flight refused; 5 crash; "
+               "6 camera failed; 7 perception failed; 8 battery; 9 left the map (geofence); "
+               "10 mission timeout; 11 landed away from the place; 130 Ctrl-C (landed); "
+               "131 second Ctrl-C (emergency stop); 143 SIGTERM (landed). docs/safety.md")
     fly.add_argument("--to", required=True, metavar="PLACE", help="where to go (id or alias)")
     fly.add_argument("--from", dest="start", metavar="PLACE",
                      help="where the drone stands (default: the map's first place)")
@@ -265,6 +280,18 @@ def build_parser() -> argparse.ArgumentParser:
                      help="dry runs: no analog-video artefacts (noise, blur, dropouts)")
     fly.add_argument("--realtime", action="store_true",
                      help="dry runs: run at wall-clock pace instead of simulated time")
+    fly.add_argument("--mode", choices=["onboard", "stream"], default="onboard",
+                     help="how cruising is commanded: onboard = short on-board trajectories "
+                          "(a dropped link leaves the drone hovering; default), stream = "
+                          "hover setpoints at 50 Hz (a dropped link brings it down)")
+    fly.add_argument("--safety", metavar="FILE",
+                     help="YAML file overriding the safety supervisor's thresholds "
+                          "(docs/safety.md lists them)")
+    fly.add_argument("--inject", metavar="SPEC", action="append", type=_fault, default=[],
+                     help="dry runs: inject a fault (repeatable), times after take-off: "
+                          "link-loss@Ts[+Ds], packet-loss=P%%, latency=Nms, camera-freeze@Ts, "
+                          "camera-black@Ts, camera-disconnect@Ts, battery-sag@Ts[=V], "
+                          "perception-nan@Ts, flow-drift=xK")
     fly.add_argument("--timeout", type=_seconds, default=None,
                      help="give up and land after this many seconds of flight "
                           "(default 30 s + 3× the cruise time of the route)")

@@ -13,12 +13,19 @@ The same class flies ``radio://``, ``udp://`` (CrazySim, ``groundstation sim ser
 ``sim://`` (in-process simulator) URIs. cflib calls back from its own threads; every value is
 handed to the event loop with ``call_soon_threadsafe`` and stamped with the loop's clock.
 
-Flight modes, and why: take-off and landing use the on-board high-level commander (smooth
-trajectories that the drone finishes on its own if the link drops); cruising streams hover
-setpoints at a fixed rate, which the firmware's commander watchdog guards (level after
-500 ms without one, motors off after 2 s). Before handing back to the high-level commander
-the stream sends notify-setpoint-stop, as the firmware requires. Motors are never cut while
-airborne except by :meth:`emergency_stop`.
+Flight modes, and why (``docs/safety.md`` has the whole study): take-off and landing use the
+on-board high-level commander. Cruising has two modes, both driven by :meth:`set_hover`:
+
+- ``onboard`` (the default): every 100 ms a short *linear* ``go_to`` (0.3 s long) from where
+  the on-board planner is now to where the commanded velocity leads. The firmware flies each
+  segment on its own at constant speed and holds its end: if the link drops, the drone stops
+  within 0.3 s (under 0.2 m at cruise speed) and hovers there instead of falling.
+- ``stream``: hover setpoints at ``rate_hz``, guarded by the firmware's commander watchdog
+  (level after 500 ms without one, motors off after 2 s): a dropped link brings the drone
+  down. Kept for comparison and for firmware without linear ``go_to`` (protocol < 8).
+
+Before handing back to the high-level commander the stream sends notify-setpoint-stop, as the
+firmware requires. Motors are never cut while airborne except by :meth:`emergency_stop`.
 """
 from __future__ import annotations
 
@@ -42,6 +49,10 @@ from .types import HoverSetpoint, LinkQuality, Pose, Ranges, Status
 log = logging.getLogger(__name__)
 
 DEFAULT_RATE_HZ = 50.0
+ONBOARD_HZ = 10.0  # on-board segments sent per second
+ONBOARD_SEGMENT_S = 0.3  # each segment's duration: how far the drone coasts if the link drops
+REANCHOR_M = 0.3  # re-plan from the estimate if the planner drifted this far from it
+MODES = ("onboard", "stream")
 MIN_VBAT = 3.6  # V under no load: below this a Crazyflie 2.1 has under a minute of hover left
 
 
@@ -88,9 +99,13 @@ class Telemetry:
 class Drone:
     """One Crazyflie. ``rate_hz``: setpoint stream rate; ``telemetry_hz``: pose log rate."""
 
-    def __init__(self, rate_hz: float = DEFAULT_RATE_HZ, telemetry_hz: float = 50.0):
+    def __init__(self, rate_hz: float = DEFAULT_RATE_HZ, telemetry_hz: float = 50.0,
+                 mode: str = "onboard"):
         if not 1.0 <= rate_hz <= 500.0:
             raise ValueError("rate_hz must be between 1 and 500")
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}")
+        self.mode = mode
         self.rate_hz = rate_hz
         self.telemetry_hz = telemetry_hz
         self.telemetry = Telemetry()
@@ -312,6 +327,8 @@ class Drone:
         return self._hover
 
     async def _stream(self) -> None:
+        if self.mode == "onboard":
+            return await self._fly_onboard()
         loop, period = self._loop, 1.0 / self.rate_hz
         deadline = loop.time()
         while True:
@@ -326,6 +343,41 @@ class Drone:
                 delay = 0.0
             await asyncio.sleep(max(delay, 0.0))
 
+    async def _fly_onboard(self) -> None:
+        """Chain linear on-board segments that follow the commanded hover velocity. The start
+        of each segment is where the previous one has brought the on-board planner now (known
+        from what was sent), so the speed is exactly the commanded one."""
+        loop, period, h = self._loop, 1.0 / ONBOARD_HZ, ONBOARD_SEGMENT_S
+        plan = None  # (t0, start xyz, goal xyz, yaw0°, yaw1°) of the last segment sent
+        deadline = loop.time()
+        while True:
+            now, sp = loop.time(), self._hover
+            pose = self.telemetry.pose_channel.value
+            if pose is not None and self.cf.link is not None:
+                if plan is None:
+                    here, yaw_here = (pose.x, pose.y, pose.z), pose.yaw
+                else:
+                    t0, a, b, y0, y1 = plan
+                    u = min(max((now - t0) / h, 0.0), 1.0)
+                    here = tuple(p + (q - p) * u for p, q in zip(a, b))
+                    yaw_here = y0 + (y1 - y0) * u
+                    if math.dist(here[:2], (pose.x, pose.y)) > REANCHOR_M:
+                        here, yaw_here = (pose.x, pose.y, pose.z), pose.yaw
+                yaw = math.radians(pose.yaw)  # set_hover's body frame is the estimate's
+                wx = sp.vx * math.cos(yaw) - sp.vy * math.sin(yaw)
+                wy = sp.vx * math.sin(yaw) + sp.vy * math.cos(yaw)
+                goal = (here[0] + wx * h, here[1] + wy * h, sp.z)
+                yaw_goal = yaw_here + sp.yaw_rate * h
+                self.cf.high_level_commander.go_to(*goal, math.radians(yaw_goal), h,
+                                                   relative=False, linear=True)
+                plan = (now, here, goal, yaw_here, yaw_goal)
+                self.send_times.append(now)
+            deadline += period
+            delay = deadline - loop.time()
+            if delay < -period:
+                deadline, delay = loop.time(), 0.0
+            await asyncio.sleep(max(delay, 0.0))
+
     async def _stop_stream(self) -> None:
         task, self._stream_task = self._stream_task, None
         if task is not None:
@@ -337,19 +389,39 @@ class Drone:
         """Stop moving, keep height."""
         self.set_hover(0.0, 0.0, 0.0, z)
 
-    async def land(self, velocity: float = 0.4) -> None:
-        """Hand over to the high-level commander (notify-setpoint-stop first) and land."""
+    async def land(self, velocity: float = 0.4, attempts: int = 4) -> None:
+        """Hand over to the high-level commander (notify-setpoint-stop first) and land. The
+        land command is sent again until telemetry shows the drone on its way down (a lossy
+        link can swallow it), and the landing is confirmed from the telemetry; a landing that
+        cannot be confirmed raises FlightError."""
         self._require_link()
         pose = self.telemetry.pose_channel.value
         z = pose.z if pose else self._hover.z
         await self._stop_stream()
-        self.cf.commander.send_notify_setpoint_stop()
         duration = max(z / velocity, 1.0)
-        self.cf.high_level_commander.land(0.0, duration, yaw=None)
-        await asyncio.sleep(duration + 0.5)
-        self.cf.high_level_commander.stop()
+        for _ in range(attempts):
+            if not self.connected:
+                break
+            self.cf.commander.send_notify_setpoint_stop()
+            self.cf.high_level_commander.land(0.0, duration, yaw=None)
+            await asyncio.sleep(0.5)
+            now = self.telemetry.pose_channel.value
+            if now is None or now.z < z - 0.05 or now.z < 0.1:
+                break
+        await asyncio.sleep(max(duration - 0.5, 0.0) + 0.5)
+        for _ in range(attempts):
+            now = self.telemetry.pose_channel.value
+            if now is None or now.z < 0.1 or not self.connected:
+                break
+            self.cf.high_level_commander.land(0.0, max(now.z / velocity, 1.0), yaw=None)
+            await asyncio.sleep(max(now.z / velocity, 1.0) + 0.5)
+        if self.connected:
+            self.cf.high_level_commander.stop()
         self.airborne = False
         await asyncio.sleep(0.2)
+        now = self.telemetry.pose_channel.value
+        if now is not None and now.z > 0.15:
+            raise FlightError(f"the landing is not confirmed: telemetry says {now.z:.2f} m up")
 
     async def emergency_stop(self) -> None:
         """Cut the motors now (the supervisor then locks the drone until a power-cycle)."""
@@ -367,6 +439,25 @@ class Drone:
     def _require_link(self) -> None:
         if not self.connected:
             raise ConnectError(f"not connected to a Crazyflie ({self.lost_reason or 'no link'})")
+
+    async def stop_sending(self) -> None:
+        """Stop commanding (the drone is down): nothing more is sent, nothing to land."""
+        await self._stop_stream()
+        self.airborne = False
+
+    async def status_now(self, timeout: float = 1.0) -> Status | None:
+        """The next status report, or None if none comes within ``timeout``."""
+        with contextlib.suppress(TimeoutError):
+            return await asyncio.wait_for(self.telemetry.status_channel.next(), timeout)
+        return None
+
+    async def reconnect(self, timeout: float = 2.0) -> None:
+        """Open the link again after it was lost (the drone may still be flying: nothing is
+        sent to it but the connection handshake). Raises ConnectError when it does not answer."""
+        await self._stop_stream()
+        self._log_configs.clear()
+        await self._close_link()
+        await self.connect(self.uri, timeout=timeout)
 
     # ------------------------------------------------------------------ shutdown
     async def disconnect(self) -> None:

@@ -1,5 +1,5 @@
-"""The flight to a place, as asyncio tasks: camera → perception → controller → setpoint
-stream, with the route from the planner and the drone's telemetry.
+"""The flight to a place, as asyncio tasks: camera → perception → controller → setpoints,
+with the route from the planner, the drone's telemetry and the safety supervisor.
 
     report = await fly_to(drone, uri, camera, model, m, route, progress=print)
 
@@ -8,15 +8,18 @@ serve`` (``udp://``) and the in-process simulator (``sim://``, lockstep or real 
 
 Tasks and hand-offs: the camera publishes frames (capture or render thread), perception
 estimates on the newest frame (inference thread), the control loop runs at ``CONTROL_HZ`` on
-the event loop and changes what the drone's 50 Hz setpoint stream sends; nothing waits on
-anything but the newest value. Any failure lands the drone (or, after a crash, leaves it
-down) before the error reaches the caller.
+the event loop and changes what the drone's setpoint task sends; nothing waits on anything
+but the newest value. Every tick the supervisor (``control/safety.py``) looks at the link,
+telemetry, camera, perception, battery, position and clock; what it trips on is answered here
+(hold still, land, reconnect, stop) before the error reaches the caller, in one line that
+says what happened and what the drone did.
 """
 from __future__ import annotations
 
 import asyncio
 import contextlib
 import math
+import signal
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -25,8 +28,10 @@ from .camera import FrameSource
 from .channels import Latest
 from .control.avoidance import Zones
 from .control.flight import Command, FlightConfig, FlightController
+from .control.safety import (CONTINUE, DOWN, ESTOP, HOVER, LAND, RECONNECT, Observed,
+                             SafetyConfig, Supervisor, Trip)
 from .drone import Drone
-from .errors import ConnectError, FlightError
+from .errors import ConnectError, GroundstationError, NotAtGoalError, PerceptionError
 from .maps import CorridorMap
 from .perception import ObstacleModel, run_obstacle_perception
 from .planner import Route
@@ -34,8 +39,6 @@ from .types import Pose, WindowDistances
 
 CONTROL_HZ = 20.0
 PROGRESS_EVERY_S = 1.0
-POSE_MAX_AGE_S = 0.5  # older than this, the control loop holds position
-POSE_LOST_S = 2.0  # older than this, the link is as good as gone: land
 
 
 @dataclass
@@ -72,11 +75,36 @@ def progress_line(t: float, cmd: Command, route: Route, d: WindowDistances | Non
             f"{cmd.decision.zone:<8} {battery}")
 
 
+@contextlib.contextmanager
+def land_on_signals(supervisor: Supervisor, drone: Drone):
+    """SIGINT: land (a second one: emergency stop, now). SIGTERM: land. Restored on exit."""
+    loop = asyncio.get_running_loop()
+
+    def on_sigint():
+        supervisor.interrupt()
+        if supervisor.interrupts >= 2:
+            loop.create_task(drone.emergency_stop())
+
+    installed = []
+    for sig, handler in ((signal.SIGINT, on_sigint), (signal.SIGTERM, supervisor.terminate)):
+        try:
+            loop.add_signal_handler(sig, handler)
+            installed.append(sig)
+        except (NotImplementedError, RuntimeError, ValueError):
+            pass  # not the main thread (tests), or no signals on this platform
+    try:
+        yield
+    finally:
+        for sig in installed:
+            loop.remove_signal_handler(sig)
+
+
 async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleModel,
                  m: CorridorMap, route: Route, *, progress: Callable[[str], None] = print,
                  config: FlightConfig = FlightConfig(), zones: Zones = Zones(),
-                 connect_timeout: float = 5.0, limit_s: float | None = None,
-                 explain_crash: Callable[[], str] | None = None) -> FlightReport:
+                 safety: SafetyConfig = SafetyConfig(), connect_timeout: float = 5.0,
+                 limit_s: float | None = None, explain_crash: Callable[[], str] | None = None,
+                 on_airborne: Callable[[], None] | None = None) -> FlightReport:
     """Connect, check, take off, fly ``route`` and land at its end. Returns the report of a
     flight that landed at the goal; raises a GroundstationError (after landing) otherwise."""
     loop = asyncio.get_running_loop()
@@ -86,87 +114,103 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
     heading = math.degrees(math.atan2(route.legs[0].end.xy[1] - start.xy[1],
                                       route.legs[0].end.xy[0] - start.xy[0]))
     limit_s = limit_s if limit_s is not None else time_limit(route, config.cruise)
-    progress(f"connecting to {uri} …")
-    await drone.connect(uri, timeout=connect_timeout)
+    sup = Supervisor(safety, m)
     tasks: list[asyncio.Task] = []
-    try:
-        status = await drone.preflight(start=(start.xy[0], start.xy[1], heading))
-        progress(f"pre-flight ok: battery {status.vbat:.2f} V, Flow deck, estimator reset at "
-                 f"{start.id} ({start.xy[0]:.1f}, {start.xy[1]:.1f}) facing {heading:.0f}°")
-        await camera.start()
-        distances: Latest[WindowDistances] = Latest("distances")
-        tasks.append(asyncio.create_task(run_obstacle_perception(camera.frames, model, distances),
-                                         name="perception"))
-        await drone.arm()
-        progress(f"taking off to {m.cruise_height:.1f} m")
-        t_takeoff = loop.time()
-        await drone.takeoff(m.cruise_height)
-        report = await _follow(drone, camera, distances, tasks, m, route, config, zones,
-                               progress, t_takeoff, limit_s, model.name, explain_crash)
-        await drone.land()
-        report.flight_s = loop.time() - t_takeoff
-        report.wall_s = time.monotonic() - wall0
-        final = await _settled_pose(drone)
-        report.final = final
-        report.miss_m = math.dist((final.x, final.y), goal.xy) if final else math.inf
-        report.landed_at_goal = report.miss_m <= 0.5
-        progress(f"landed {report.miss_m:.2f} m from {goal.id} after {report.flight_s:.1f} s "
-                 f"of flight ({report.path_m:.1f} m flown for a {report.route_m:.1f} m route)")
-        if not report.landed_at_goal:
-            raise FlightError(f"landed {report.miss_m:.2f} m from {goal.id}, more than the "
-                              f"0.5 m allowed: the position estimate drifted or the route was "
-                              f"blocked")
-        return report
-    except BaseException:
-        for task in tasks:
-            task.cancel()
-        if drone.airborne and drone.connected:
+    with land_on_signals(sup, drone):
+        progress(f"connecting to {uri} …")
+        await drone.connect(uri, timeout=connect_timeout)
+        try:
+            status = await drone.preflight(start=(start.xy[0], start.xy[1], heading))
+            progress(f"pre-flight ok: battery {status.vbat:.2f} V, Flow deck, estimator reset at "
+                     f"{start.id} ({start.xy[0]:.1f}, {start.xy[1]:.1f}) facing {heading:.0f}°; "
+                     f"flying in {drone.mode} mode")
+            await camera.start()
+            distances: Latest[WindowDistances] = Latest("distances")
+            tasks.append(asyncio.create_task(
+                run_obstacle_perception(camera.frames, model, distances), name="perception"))
+            await drone.arm()
+            progress(f"taking off to {m.cruise_height:.1f} m")
+            t_takeoff = loop.time()
+            await drone.takeoff(m.cruise_height)
+            if on_airborne:
+                on_airborne()
+            try:
+                report = await _follow(drone, camera, distances, tasks, m, route, config,
+                                       zones, sup, progress, t_takeoff, limit_s, model.name)
+            except Trip as trip:
+                outcome = await _respond(trip, drone, uri, m, route, sup, progress,
+                                         connect_timeout, explain_crash)
+                err = trip.error(f"{trip.what}: {outcome}")
+                if trip.exit_code is not None:
+                    err.exit_code = trip.exit_code
+                raise err from None
+            await drone.land()
+            report.flight_s = loop.time() - t_takeoff
+            report.wall_s = time.monotonic() - wall0
+            final = await _settled_pose(drone)
+            report.final = final
+            report.miss_m = math.dist((final.x, final.y), goal.xy) if final else math.inf
+            report.landed_at_goal = report.miss_m <= 0.5
+            progress(f"landed {report.miss_m:.2f} m from {goal.id} after {report.flight_s:.1f} s "
+                     f"of flight ({report.path_m:.1f} m flown for a {report.route_m:.1f} m route)")
+            if not report.landed_at_goal:
+                raise NotAtGoalError(f"landed {report.miss_m:.2f} m from {goal.id}, more than "
+                                     f"the 0.5 m allowed: the position estimate drifted")
+            return report
+        except BaseException as exc:
+            for task in tasks:
+                task.cancel()
+            if drone.airborne and drone.connected and not isinstance(exc, GroundstationError):
+                with contextlib.suppress(Exception):
+                    progress("landing where it is")
+                    await drone.land()
+            raise
+        finally:
+            for task in tasks:
+                task.cancel()
             with contextlib.suppress(Exception):
-                progress("landing where it is")
-                await drone.land()
-        raise
-    finally:
-        for task in tasks:
-            task.cancel()
-        with contextlib.suppress(Exception):
-            await camera.close()
-        with contextlib.suppress(Exception):
-            await drone.disconnect()
+                await camera.close()
+            with contextlib.suppress(Exception):
+                await drone.disconnect()
 
 
-async def _follow(drone, camera, distances, tasks, m, route, config, zones, progress,
-                  t_takeoff, limit_s, source, explain_crash) -> FlightReport:
+async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup, progress,
+                  t_takeoff, limit_s, source) -> FlightReport:
     loop = asyncio.get_running_loop()
     ctrl = FlightController(route, zones, config)
     tm = drone.telemetry
     period = 1.0 / CONTROL_HZ
-    next_tick = loop.time()
-    next_line = loop.time()
-    last_xy, path = None, 0.0
+    next_tick = next_line = loop.time()
+    last_xy, path, holding = None, 0.0, ""
     goal = route.legs[-1].end
+    checked = 0
     while True:
         now = loop.time()
         for task in tasks:  # a dead helper task ends the flight with its error
             if task.done():
-                task.result()
-                raise FlightError(f"{task.get_name()} stopped unexpectedly")
-        if not drone.connected:
-            raise ConnectError(f"link lost: {drone.lost_reason}")
-        status = tm.status_channel.value
-        if status is not None and (status.crashed or status.locked):
-            why = explain_crash() if explain_crash else ""
-            raise FlightError("the Crazyflie reports a crash; it is down" + (f" ({why})" if why
-                                                                                else ""))
-        pose = tm.pose_channel.value
-        if pose is None or now - pose.t > POSE_LOST_S:
-            raise ConnectError("no position telemetry for 2 s: the link is failing")
-        if now - t_takeoff > limit_s:
-            raise FlightError(f"did not reach {goal.id} within {limit_s:.0f} s "
-                              f"({ctrl.follower.update(pose.x, pose.y).left_total:.1f} m short)")
-        if now - pose.t > POSE_MAX_AGE_S:
+                exc = task.exception()
+                what = str(exc) if exc else f"{task.get_name()} stopped"
+                raise Trip(PerceptionError if task.get_name() == "perception" else
+                           GroundstationError, what, LAND)
+        pose, status, d = tm.pose_channel.value, tm.status_channel.value, distances.value
+        if d is not None and distances.version != checked:
+            checked = distances.version
+            sup.check_estimate(d.as_tuple(), d.source or source)
+        left = ctrl.follower.update(pose.x, pose.y).left_total if pose else route.length
+        link = tm.link_channel.value
+        verdict = sup.check(Observed(
+            now, drone.connected, drone.lost_reason, link.quality if link else None, pose,
+            status, camera.health(now), d, left, limit_s, now - t_takeoff))
+        if verdict == HOVER:
             drone.set_hover(0.0, 0.0, 0.0)
+            if sup.holding != holding and not holding:
+                progress(f"safety: {sup.holding} — holding still")
+            holding = sup.holding
         else:
-            cmd = ctrl.step(pose, distances.value, now)
+            if holding:
+                progress(f"safety: {holding.split(' for ')[0]} cleared — going on")
+                holding = ""
+            cmd = ctrl.step(pose, d, now)
             if cmd.arrived:
                 drone.set_hover(0.0, 0.0, 0.0)
                 return FlightReport(goal.id, False, 0.0, 0.0, pose, math.inf, path, route.length)
@@ -175,11 +219,88 @@ async def _follow(drone, camera, distances, tasks, m, route, config, zones, prog
                 path += math.dist(last_xy, (pose.x, pose.y))
             last_xy = (pose.x, pose.y)
             if now >= next_line:
-                next_line += PROGRESS_EVERY_S
-                progress(progress_line(now - t_takeoff, cmd, route, distances.value,
+                next_line = now + PROGRESS_EVERY_S
+                progress(progress_line(now - t_takeoff, cmd, route, d,
                                        status.vbat if status else None, source))
+        assert verdict in (CONTINUE, HOVER)
         next_tick += period
         await asyncio.sleep(max(0.0, next_tick - loop.time()))
+
+
+async def _respond(trip: Trip, drone: Drone, uri: str, m: CorridorMap, route: Route,
+                   sup: Supervisor, progress, connect_timeout, explain_crash) -> str:
+    """Do what the trip calls for; returns what the drone did, for the one-line error."""
+    goal = route.legs[-1].end
+
+    def where() -> str:
+        p = drone.telemetry.pose_channel.value
+        return f"({p.x:.2f}, {p.y:.2f})" if p else "(position unknown)"
+
+    def short() -> str:
+        p = drone.telemetry.pose_channel.value
+        if p is None:
+            return ""
+        return f", {math.dist((p.x, p.y), goal.xy):.1f} m from {goal.id}"
+
+    if trip.action == DOWN:
+        why = explain_crash() if explain_crash else ""
+        progress(f"safety: {trip.what} — the drone is down")
+        await drone.stop_sending()
+        return f"the drone is down at {where()}" + (f" ({why})" if why else "")
+    if trip.action == ESTOP:
+        progress(f"safety: {trip.what} — emergency stop, motors off")
+        await drone.emergency_stop()
+        return f"emergency stop: motors off at {where()}; the drone fell and needs checking"
+    if trip.action == RECONNECT:
+        return await _reconnect_and_land(trip, drone, uri, sup, progress, connect_timeout,
+                                         where, short)
+    # LAND
+    if not drone.connected:
+        return await _reconnect_and_land(trip, drone, uri, sup, progress, connect_timeout,
+                                         where, short)
+    progress(f"safety: {trip.what} — landing at {where()}")
+    with contextlib.suppress(asyncio.CancelledError):
+        await drone.land()
+    if sup.interrupts >= 2:
+        trip.exit_code = 131
+        return f"emergency stop during the landing: motors off at {where()}"
+    st = await drone.status_now(0.5)
+    if st is not None and st.crashed:
+        why = explain_crash() if explain_crash else ""
+        return f"the landing at {where()} ended in a crash" + (f" ({why})" if why else "")
+    return f"landed at {where()}{short()}"
+
+
+async def _reconnect_and_land(trip, drone, uri, sup, progress, connect_timeout, where, short):
+    loop = asyncio.get_running_loop()
+    lost_at = loop.time()
+    if drone.mode == "onboard":
+        progress(f"safety: {trip.what} — the drone is holding its position on its own; "
+                 f"reconnecting")
+    else:
+        progress(f"safety: {trip.what} — without setpoints the firmware levels the drone after "
+                 f"0.5 s and stops its motors after 2 s; reconnecting")
+    last = drone.telemetry.pose_channel.value
+    while loop.time() - lost_at < sup.cfg.reconnect_s:
+        try:
+            await drone.reconnect(timeout=min(connect_timeout, 2.0))
+        except ConnectError:
+            await asyncio.sleep(0.5)
+            continue
+        status = await drone.status_now()
+        if status is not None and (status.crashed or status.locked):
+            return (f"reconnected after {loop.time() - lost_at:.1f} s to a drone that is down "
+                    f"(crashed or locked) near {where()}")
+        gone = loop.time() - lost_at
+        progress(f"safety: reconnected after {gone:.1f} s — landing")
+        await drone.land()
+        return f"reconnected after {gone:.1f} s and landed at {where()}{short()}"
+    pos = f"({last.x:.2f}, {last.y:.2f})" if last else "its last position"
+    if drone.mode == "onboard":
+        return (f"no answer for {sup.cfg.reconnect_s:g} s: the drone is hovering on its own at "
+                f"{pos} until its battery runs low; get within radio range, or switch it off")
+    return (f"no answer for {sup.cfg.reconnect_s:g} s: without setpoints the firmware has "
+            f"stopped the motors near {pos}")
 
 
 async def _settled_pose(drone: Drone) -> Pose | None:

@@ -154,7 +154,7 @@ def test_takeoff_hover_move_and_land(lockstep):
 
 def test_watchdog_levels_then_locks_when_stream_stops(lockstep):
     async def flight(uri, sim):
-        drone = await connected(uri)
+        drone = await connected(uri, mode="stream")
         try:
             await drone.preflight()
             await drone.takeoff(1.0)
@@ -179,6 +179,33 @@ def test_watchdog_levels_then_locks_when_stream_stops(lockstep):
     assert lock and lock[0] - stopped == pytest.approx(2.0, abs=0.05)
     assert end["locked"] and not end["motors"] and end["on_ground"]
     assert end["crashed"]  # a motor stop at 1 m: the drone falls
+
+
+def test_onboard_mode_hovers_when_the_ground_station_goes_silent(lockstep):
+    async def flight(uri, sim):
+        drone = await connected(uri)  # onboard segments, the default
+        try:
+            await drone.preflight()
+            await drone.takeoff(1.0)
+            drone.set_hover(vx=0.4)
+            await asyncio.sleep(2.0)
+            moving = sim.truth()
+            await drone._stop_stream()  # the ground station "hangs": no more segments
+            await asyncio.sleep(0.5)
+            stopped = sim.truth()
+            await asyncio.sleep(3.0)
+            return moving, stopped, sim.truth()
+        finally:
+            await drone.land()
+            await drone.disconnect()
+
+    (moving, stopped, later), sim = lockstep(flight)
+    assert moving["vx"] == pytest.approx(0.4, abs=0.05)  # segments fly the commanded speed
+    assert later["motors"] and not later["locked"] and not later["crashed"]
+    assert later["z"] == pytest.approx(1.0, abs=0.05)
+    assert math.dist((later["x"], later["y"]), (stopped["x"], stopped["y"])) < 0.05  # hovering
+    assert stopped["x"] - moving["x"] < 0.4 * 0.3 + 0.15  # coasted at most one segment
+    assert not [w for _, w in sim.events if "watchdog" in w]
 
 
 def test_emergency_stop_locks_and_preflight_refuses(lockstep):

@@ -39,7 +39,7 @@ async def _connect_times(uri_factory, n: int) -> list[float]:
 
 
 async def _stream_and_latency(uri: str, sim: SimCrazyflie, seconds: float) -> dict:
-    drone = Drone(rate_hz=50.0, telemetry_hz=100.0)
+    drone = Drone(rate_hz=50.0, telemetry_hz=100.0, mode="stream")
     await drone.connect(uri, timeout=5.0)
     try:
         await drone.preflight()

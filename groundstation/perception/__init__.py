@@ -5,15 +5,10 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
-import math
 
 from ..channels import Latest
-from ..errors import GroundstationError
+from ..errors import PerceptionError
 from ..types import Frame, WindowDistances
-
-
-class PerceptionError(GroundstationError):
-    exit_code = 7
 
 
 class ObstacleModel:
@@ -42,7 +37,9 @@ class OracleDistances(ObstacleModel):
 async def run_obstacle_perception(frames: Latest[Frame], model: ObstacleModel,
                                   out: Latest[WindowDistances]) -> None:
     """Estimate on each newest frame (skipping any that arrive meanwhile) and publish the
-    result stamped with the frame's capture time, so its age counts from the camera."""
+    result stamped with the frame's capture time, so its age counts from the camera. Whether
+    the numbers make sense is the safety supervisor's call; a model that raises ends this
+    task with a PerceptionError."""
     loop = asyncio.get_running_loop()
     pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="inference") \
         if model.threaded else None
@@ -51,10 +48,13 @@ async def run_obstacle_perception(frames: Latest[Frame], model: ObstacleModel,
         while True:
             frame = await frames.next(seen)
             seen = frames.version
-            result = await loop.run_in_executor(pool, model, frame) if pool else model(frame)
-            if not all(math.isfinite(v) or v == math.inf for v in result.as_tuple()):
-                raise PerceptionError(f"{model.name} returned {result.as_tuple()} for frame "
-                                      f"{frame.seq}: not finite")
+            try:
+                result = await loop.run_in_executor(pool, model, frame) if pool else model(frame)
+            except PerceptionError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - any model failure is a perception failure
+                raise PerceptionError(f"{model.name} failed on frame {frame.seq}: "
+                                      f"{exc.__class__.__name__}: {exc}") from exc
             out.publish(result)
     finally:
         if pool:

@@ -75,7 +75,7 @@ class SimCamera(FrameSource):
         self._task: asyncio.Task | None = None
         self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="render")
         self.render_s: list[float] = []  # wall time per frame (render + artefacts)
-        self.faults = None  # fault injection hook (camera freeze, black, disconnect)
+        self.fault: str | None = None  # injected: "freeze", "black" or "disconnect"
 
     async def start(self) -> None:
         self._task = asyncio.create_task(self._run(), name="sim-camera")
@@ -99,9 +99,18 @@ class SimCamera(FrameSource):
     async def _run(self) -> None:
         loop, period = asyncio.get_running_loop(), 1.0 / self.fps
         due = loop.time()
+        last = None
         while True:
             t = loop.time()
+            if self.fault == "disconnect":
+                self.ended, self.error = True, "camera disconnected"
+                return
             image, truth, took = await loop.run_in_executor(self._pool, self.capture)
+            if self.fault == "freeze" and last is not None:
+                image = last  # the receiver repeats its last picture
+            elif self.fault == "black":
+                image = np.zeros_like(image)
+            last = image
             self.render_s.append(took)
             self.count += 1
             self._note_picture(t, image)

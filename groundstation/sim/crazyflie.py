@@ -14,7 +14,8 @@ Firmware behaviour reproduced (crazyflie-firmware 2025.x, CRTP protocol 12):
 - memory: no memories;
 - generic commander: stop, hover, velocity world, z-distance, position; notify-setpoint-stop;
 - legacy commander: roll/pitch/yawrate/thrust, zero thrust stops the motors;
-- high-level commander: takeoff, land, go_to (smooth polynomials), stop, group mask;
+- high-level commander: takeoff, land, go_to (smooth polynomials, or linear at constant
+  speed), stop, group mask;
 - supervisor: state bitfield, arming (auto-arm by default, as a brushed CF2.x), emergency stop,
   emergency-stop watchdog, crash recovery; the commander watchdog (level after 500 ms without
   low-level setpoints, lock after 2 s in flight until a reboot);
@@ -24,6 +25,8 @@ Unknown or malformed packets are counted in :attr:`stats` and otherwise ignored.
 from __future__ import annotations
 
 import collections
+import heapq
+import itertools
 import math
 import random
 import struct
@@ -33,6 +36,7 @@ from dataclasses import dataclass
 from typing import Callable, Protocol
 
 from .dynamics import CRASH_SPEED, G, TAU_XY, TAU_Z, Battery, Body, FlowEstimate, Target
+from .radio import Radio
 from .toc import LOG_TYPES, build_log_toc, build_param_toc, pack_value
 
 DT = 0.005  # physics step, s (200 Hz)
@@ -92,11 +96,14 @@ class Trajectory:
     coeffs: list  # per axis x, y, z: 6 coefficients
     yaw0: float
     yaw1: float
-    kind: str  # takeoff | land | goto
+    kind: str  # takeoff | land | goto | linear
 
     @classmethod
     def plan(cls, t0, start, vel, acc, goal, yaw0, yaw1, duration, kind) -> "Trajectory":
         T = max(duration, 1e-3)
+        if kind == "linear":  # go_to(linear=True): straight at constant speed, then hold
+            coeffs = [[p0, (p1 - p0) / T, 0, 0, 0, 0] for p0, p1 in zip(start, goal)]
+            return cls(t0, T, coeffs, yaw0, yaw1, kind)
         coeffs = []
         for p0, v0, a0, p1 in zip(start, vel, acc, goal):
             d = p1 - p0
@@ -168,6 +175,9 @@ class SimCrazyflie:
         self.stats: collections.Counter = collections.Counter()
         self.events: list[tuple[float, str]] = []  # (sim time, what happened): crashes, locks...
         self.t = 0.0
+        self.radio = Radio(seed)
+        self._in_flight: list = []  # delayed packets: (due, order, "up"|"down", header, data)
+        self._order = itertools.count()
         self._boot()
 
     # ------------------------------------------------------------------ lifecycle
@@ -224,6 +234,17 @@ class SimCrazyflie:
                 self._sinks.remove(sink)
 
     def _emit(self, header: int, data: bytes) -> None:
+        """A packet to the ground, through the radio (which may lose or delay it)."""
+        if not self.radio.transmit():
+            self.stats["lost_down"] += 1
+            return
+        if self.radio.delay_s > 0:
+            heapq.heappush(self._in_flight, (self.t + self.radio.delay_s, next(self._order),
+                                             "down", header, bytes(data)))
+            return
+        self._to_sinks(header, data)
+
+    def _to_sinks(self, header: int, data: bytes) -> None:
         for sink in list(self._sinks):
             sink(header, bytes(data))
 
@@ -241,6 +262,8 @@ class SimCrazyflie:
         """When the next packet will be sent on the simulator's own initiative."""
         with self._lock:
             dues = [b.next_due for b in self.blocks.values() if b.started]
+            if self._in_flight:
+                dues.append(self._in_flight[0][0])
             return min(dues) if dues else math.inf
 
     def start_realtime(self, speed: float = 1.0) -> "SimCrazyflie":
@@ -400,6 +423,9 @@ class SimCrazyflie:
     def _step(self) -> None:
         t = self.t + DT
         self.t = t
+        while self._in_flight and self._in_flight[0][0] <= t + 1e-9:  # delayed packets arrive
+            _, _, way, header, data = heapq.heappop(self._in_flight)
+            self._receive(header, data) if way == "up" else self._to_sinks(header, data)
         target = self._commander_target(t)
         self.target = target
         impact = self.body.step(DT, target)
@@ -551,7 +577,18 @@ class SimCrazyflie:
 
     # ------------------------------------------------------------------ packets in
     def handle_packet(self, header: int, data: bytes) -> None:
-        """One CRTP packet from the ground (header byte, payload)."""
+        """One CRTP packet from the ground (header byte, payload), through the radio."""
+        with self._lock:
+            if not self.radio.transmit():
+                self.stats["lost_up"] += 1
+                return
+            if self.radio.delay_s > 0:
+                heapq.heappush(self._in_flight, (self.t + self.radio.delay_s, next(self._order),
+                                                 "up", header, bytes(data)))
+                return
+            self._receive(header, data)
+
+    def _receive(self, header: int, data: bytes) -> None:
         port, channel = (header >> 4) & 0x0F, header & 0x03
         with self._lock:
             self.stats["packets"] += 1
@@ -819,7 +856,7 @@ class SimCrazyflie:
             goal = (start[0] + x, start[1] + y, start[2] + z) if rel else (x, y, z)
             yaw_goal = eyaw + math.degrees(yaw) if rel else math.degrees(yaw)
             self.hl = Trajectory.plan(self.t, start, vel, (0, 0, 0), goal, eyaw, yaw_goal,
-                                      duration, "goto")
+                                      duration, "linear" if cmd == 12 and _lin else "goto")
             return True
         return False
 

@@ -15,6 +15,7 @@ from typing import Callable
 
 from ..control.avoidance import Zones
 from ..control.flight import FlightConfig
+from ..control.safety import SafetyConfig
 from ..drone import Drone
 from ..errors import GroundstationError
 from ..maps import CorridorMap, Obstacle
@@ -24,6 +25,7 @@ from ..planner import Route
 from . import clock
 from .camera import Artefacts, SimCamera
 from .crazyflie import SimCrazyflie
+from .faults import Fault, Injector, NanModel
 from .link import register, unregister
 from .world import CameraSpec, MapWorld
 
@@ -39,6 +41,7 @@ class DryRunResult:
     events: list[tuple[float, str]] = field(default_factory=list)
     sim_time_s: float = 0.0
     wall_s: float = 0.0
+    final: dict = field(default_factory=dict)  # the simulator's truth at the end
 
 
 def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel | None = None,
@@ -46,7 +49,9 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
             fps: float = 15.0, artefacts: Artefacts = Artefacts(),
             obstacles: list[Obstacle] = (), people: list[tuple] | None = None,
             config: FlightConfig = FlightConfig(), zones: Zones = Zones(),
-            realtime: bool = False, limit_s: float | None = None) -> DryRunResult:
+            safety: SafetyConfig = SafetyConfig(), mode: str = "onboard",
+            faults: list[Fault] = (), realtime: bool = False,
+            limit_s: float | None = None) -> DryRunResult:
     """Fly ``route`` in the simulator. Flight failures are returned in ``error`` (the drone is
     down by then), not raised, so callers can look at what happened."""
     import time
@@ -59,6 +64,11 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
     uri = register(sim, f"dry-run-{seed}")
     cam = SimCamera(world, sim, fps=fps, artefacts=artefacts, seed=seed)
     model = model or OracleDistances()
+    faults = list(faults)
+    if Injector.wraps_model(faults):
+        model = NanModel(model)
+    injector = Injector(faults, sim, cam, model if isinstance(model, NanModel) else None,
+                        progress)
     trajectory: list[tuple[float, float, float]] = []
 
     async def flight():
@@ -71,12 +81,13 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
 
         recorder = asyncio.create_task(record())
         try:
-            return await fly_to(Drone(), uri, cam, model, m, route, progress=progress,
-                                config=config, zones=zones, limit_s=limit_s,
+            return await fly_to(Drone(mode=mode), uri, cam, model, m, route, progress=progress,
+                                config=config, zones=zones, safety=safety, limit_s=limit_s,
                                 explain_crash=lambda: f"simulator: {sim.crash_reason}"
-                                if sim.crash_reason else "")
+                                if sim.crash_reason else "", on_airborne=injector.start)
         finally:
             recorder.cancel()
+            injector.stop()
 
     report, error = None, None
     try:
@@ -93,4 +104,4 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
     goal = route.legs[-1].end
     miss = math.dist((sim.body.x, sim.body.y), goal.xy)
     return DryRunResult(report, error, miss, sim.crashed, sim.crash_reason, trajectory,
-                        list(sim.events), sim.t, time.monotonic() - wall0)
+                        list(sim.events), sim.t, time.monotonic() - wall0, sim.truth())

@@ -71,11 +71,12 @@ def install() -> None:
 
 
 class SimLinkDriver(CRTPDriver):
-    """The in-process link: packets go straight into the simulator, replies into a queue that
-    cflib's incoming-packet thread reads. Delivery is reliable, so cflib's resend timers (on
-    wall time) never fire however fast the simulated clock runs."""
+    """The in-process link: packets go into the simulator through its radio model
+    (``sim.radio``: reliable unless fault injection degrades it), replies into a queue that
+    cflib's incoming-packet thread reads. Link quality and "Too many packets lost!" are
+    reported as cflib's radio driver reports them."""
 
-    QUALITY_EVERY = 25  # report link quality every N packets received, as the radio roughly does
+    QUALITY_EVERY = 25  # report link quality every N packets sent, as the radio roughly does
 
     def __init__(self):
         super().__init__()
@@ -87,8 +88,8 @@ class SimLinkDriver(CRTPDriver):
         self._closed = False
         self._stats_cb = None
         self._error_cb = None
-        self._received = 0
-        self.faults = None  # set by fault injection (the failsafe issue): drop/delay hooks
+        self._sent = 0
+        self._lost_reported = False
 
     # cflib driver interface ------------------------------------------------------
     def connect(self, uri, radio_link_statistics_callback, link_error_callback):
@@ -109,6 +110,14 @@ class SimLinkDriver(CRTPDriver):
         if self._closed or self.sim is None:
             return
         self.sim.handle_packet(pk.header, bytes(pk.data))
+        self._sent += 1
+        if self._stats_cb and self._sent % self.QUALITY_EVERY == 0:
+            self._stats_cb({"link_quality": self.sim.radio.quality()})
+        if self.sim.radio.link_lost(self.sim.t) and not self._lost_reported:
+            # As cflib's radio driver after 100 packets without an ack.
+            self._lost_reported = True
+            threading.Thread(target=self.break_link, args=("Too many packets lost!",),
+                             name="sim-link-error", daemon=True).start()
 
     def receive_packet(self, wait=0):
         with self._cv:
@@ -120,9 +129,6 @@ class SimLinkDriver(CRTPDriver):
             if not self._queue:
                 return None
             pk = self._queue.popleft()
-        self._received += 1
-        if self._stats_cb and self._received % self.QUALITY_EVERY == 0:
-            self._stats_cb({"link_quality": 100.0})
         return pk
 
     def get_status(self):
