@@ -90,6 +90,9 @@ class FrameSource:
 
 
 def _open_capture(source: str | int) -> cv2.VideoCapture:
+    # OpenCV's own warnings on a failed open go to stderr; the error below says it in a line.
+    with contextlib.suppress(AttributeError):
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
     cap = cv2.VideoCapture(source)
     if not cap.isOpened():
         cap.release()

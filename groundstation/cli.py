@@ -14,7 +14,7 @@ import sys
 import threading
 
 from . import __version__
-from .errors import GroundstationError, UsageError
+from .errors import CameraError, GroundstationError, UsageError
 
 
 def _positive_int(text: str) -> int:
@@ -184,6 +184,52 @@ def _fly_dry_run(args, m, route, goal) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- camera, model
+def cmd_camera_check(args) -> int:
+    import asyncio
+
+    from .camera import CaptureCamera, parse_source
+
+    async def check():
+        cam = CaptureCamera(parse_source(args.camera), paced=False)
+        await cam.start()
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        try:
+            first = await asyncio.wait_for(cam.frames.next(), 5.0)
+        except TimeoutError:
+            await cam.close()
+            raise CameraError(f"camera {args.camera} opened but sent no frame in 5 s: is the "
+                              f"receiver tuned to the drone's video channel?") from None
+        await asyncio.sleep(args.seconds)
+        health = cam.health(loop.time())
+        await cam.close()
+        return first, health, loop.time() - t0
+
+    first, health, span = asyncio.run(check())
+    h, w = first.image.shape[:2]
+    print(f"camera {args.camera}: {w}×{h}, {health.frames / span:.1f} frames/s over {span:.1f} s, "
+          f"{health.dropped} dropped")
+    if health.dark_since is not None:
+        print("  the picture is black: no video signal (check the receiver's channel)")
+    elif health.frozen_since is not None:
+        print("  the picture is frozen: the same frame again and again")
+    if health.ended:
+        print(f"  the source ended: {health.error}")
+    return 0
+
+
+def cmd_model_check(args) -> int:
+    from .perception import checkpoint
+
+    model, ck = checkpoint.load(args.file)
+    params = sum(p.numel() for p in model.parameters())
+    print(f"{args.file}: {ck['arch']} model, {params:,} parameters")
+    for key, value in sorted(ck.get("meta", {}).items()):
+        print(f"  {key}: {value}")
+    return 0
+
+
 # ---------------------------------------------------------------------- bench
 def cmd_bench(args) -> int:
     from .bench import link
@@ -297,6 +343,30 @@ def build_parser() -> argparse.ArgumentParser:
                           "(default 30 s + 3× the cruise time of the route)")
     fly.set_defaults(func=cmd_fly)
 
+    camera = sub.add_parser("camera", help="check a camera")
+    camera_sub = camera.add_subparsers(dest="camera_command", metavar="CAMERACOMMAND")
+    camera.set_defaults(func=lambda _args: camera.print_help() or 2)
+    ccheck = camera_sub.add_parser(
+        "check", help="open a camera and report its frames",
+        description="Open a video device (the FPV receiver is usually 0), file or URL, read "
+                    "frames for a few seconds and report size, rate, drops, and a black or "
+                    "frozen picture. Exit 6 if it does not open or sends nothing.")
+    ccheck.add_argument("--camera", default="0", metavar="SRC",
+                        help="device index, video file or URL (default 0)")
+    ccheck.add_argument("--seconds", type=_seconds, default=3.0, help="how long to read (3 s)")
+    ccheck.set_defaults(func=cmd_camera_check)
+
+    model = sub.add_parser("model", help="inspect a trained model file")
+    model_sub = model.add_subparsers(dest="model_command", metavar="MODELCOMMAND")
+    model.set_defaults(func=lambda _args: model.print_help() or 2)
+    mcheck = model_sub.add_parser(
+        "check", help="load a checkpoint and describe it",
+        description="Load a checkpoint the safe way (weights only) and check it against its "
+                    "architecture: names, shapes, finite weights. Exit 2 with the reason if "
+                    "it is not usable.")
+    mcheck.add_argument("file", metavar="FILE", help="checkpoint (.pt)")
+    mcheck.set_defaults(func=cmd_model_check)
+
     bench = sub.add_parser("bench", help="measure speed and timing, print the figures")
     bench.add_argument("what", nargs="?", default="all", choices=["link", "all"],
                        help="which benchmark (default all)")
@@ -314,6 +384,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.debug else logging.ERROR,
                         format="%(levelname)s %(name)s: %(message)s")
+    if not args.debug:  # cflib logs expected link errors with tracebacks: ours say it in a line
+        logging.getLogger("cflib").setLevel(logging.CRITICAL)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

@@ -115,6 +115,7 @@ class Drone:
         self.connect_time_s: float | None = None
         self.send_times: collections.deque[float] = collections.deque(maxlen=100_000)
         self.airborne = False
+        self.bad_telemetry = 0  # log packets dropped for non-finite values
         self._hover = HoverSetpoint(0.0)
         self._stream_task: asyncio.Task | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -205,6 +206,10 @@ class Drone:
                 conf.add_variable(var, typ)
 
             def on_data(ts, data, _conf):
+                # Garbage in a log packet (a NaN, an infinity) never reaches the flight.
+                if not all(math.isfinite(v) for v in data.values()):
+                    self.bad_telemetry += 1
+                    return
                 with contextlib.suppress(RuntimeError):
                     loop.call_soon_threadsafe(lambda: make(loop.time(), ts, data))
             conf.data_received_cb.add_callback(on_data)
@@ -420,7 +425,8 @@ class Drone:
         self.airborne = False
         await asyncio.sleep(0.2)
         now = self.telemetry.pose_channel.value
-        if now is not None and now.z > 0.15:
+        fresh = now is not None and self._loop.time() - now.t < 1.0
+        if fresh and now.z > 0.15:
             raise FlightError(f"the landing is not confirmed: telemetry says {now.z:.2f} m up")
 
     async def emergency_stop(self) -> None:

@@ -81,3 +81,18 @@ def tour(m: CorridorMap, start: str | None = None, g: nx.Graph | None = None) ->
     by_id = {p.id: p for p in m.places}
     return Route(tuple(Leg(by_id[u], by_id[v], g[u][v]["weight"], g[u][v]["width"])
                        for u, v in zip(walk, walk[1:])))
+
+
+def split(route: Route, max_length: float) -> list[Route]:
+    """Cut a route into consecutive routes of at most ``max_length`` metres each (a leg longer
+    than that stays whole): flights that each fit a battery."""
+    parts, legs, length = [], [], 0.0
+    for leg in route.legs:
+        if legs and length + leg.length > max_length:
+            parts.append(Route(tuple(legs)))
+            legs, length = [], 0.0
+        legs.append(leg)
+        length += leg.length
+    if legs:
+        parts.append(Route(tuple(legs)))
+    return parts

@@ -9,7 +9,7 @@ from groundstation import cli
 from groundstation.errors import FlightError
 from groundstation.maps import load_map, parse_map
 from groundstation.perception import ObstacleModel
-from groundstation.planner import plan, tour
+from groundstation.planner import plan, split, tour
 from groundstation.sim.camera import Artefacts
 from groundstation.sim.dryrun import dry_run
 from groundstation.sim.world import DRONE_RADIUS
@@ -55,13 +55,16 @@ def test_passes_an_obstacle_in_the_corridor_without_touching_it():
 
 @pytest.mark.parametrize("name", ["lab", "ring", "office"])
 def test_every_place_of_a_shipped_map_is_reached(name):
-    """One flight through every place (a depth-first tour), at 5 frames/s to keep it short."""
+    """Flights through every place (a depth-first tour, cut into flights of at most 100 m),
+    at 5 frames/s to keep it short."""
     m = load_map(f"maps/{name}.yaml")
-    route = tour(m)
-    result = dry_run(m, route, seed=1, fps=5.0, progress=lambda _: None)
-    assert result.error is None, result.error
+    trajectory = []
+    for k, route in enumerate(split(tour(m), 100.0)):  # each flight fits a battery
+        result = dry_run(m, route, seed=1 + k, fps=5.0, progress=lambda _: None)
+        assert result.error is None, result.error
+        trajectory += result.trajectory
     unreached = [p.id for p in m.places
-                 if min(math.dist(p.xy, (x, y)) for _, x, y in result.trajectory) > 0.5]
+                 if min(math.dist(p.xy, (x, y)) for _, x, y in trajectory) > 0.5]
     assert unreached == []
 
 
@@ -116,9 +119,10 @@ def test_a_flight_that_runs_out_of_time_lands_and_says_so():
     m = load_map("maps/lab.yaml")
     lines = []
     result = dry_run(m, plan(m, "room235"), seed=2, limit_s=8.0, progress=lines.append)
-    assert isinstance(result.error, FlightError)
-    assert "did not reach room235 within 8 s" in str(result.error)
-    assert "landing where it is" in lines and not result.crashed
+    assert isinstance(result.error, FlightError) and result.error.exit_code == 10
+    assert "not at the goal after 8 s" in str(result.error) and "landed at" in str(result.error)
+    assert any(line.startswith("safety: not at the goal") for line in lines)
+    assert not result.crashed and result.final["on_ground"]
 
 
 @pytest.mark.parametrize("argv,message", [
