@@ -214,3 +214,17 @@ def test_signals_land_the_flying_dry_run(signals, code, message):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and message in lines[0]  # one line, no traceback
     assert "Traceback" not in out + err
+
+
+@pytest.mark.parametrize("spec,code,message", [
+    ("camera-disconnect@3s", 6, "camera stopped (camera disconnected): landed at"),
+    ("perception-nan@3s", 7, "returned (nan, nan, nan): not a distance: landed at"),
+])
+def test_the_fly_command_reports_an_injected_fault_in_one_line(spec, code, message, capsys):
+    rc = cli.main(["fly", "--to", "room231", "--dry-run", "--inject", spec])
+    captured = capsys.readouterr()
+    assert rc == code
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("groundstation: ") and message in err[0]
+    assert f"[fault injected: {spec}]" in captured.out and "safety: " in captured.out
+    assert "Traceback" not in captured.out + captured.err
