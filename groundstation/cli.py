@@ -147,29 +147,69 @@ def cmd_fly(args) -> int:
     print(f"{m.name}: {names}{alias}, {route.length:.1f} m in {len(route.legs)} legs")
     if args.inject and not args.dry_run:
         raise UsageError("--inject needs --dry-run: faults are injected into the simulator")
+    model = _obstacle_model(args)
     if not args.dry_run:
-        if args.perception == "oracle":
+        return _fly_real(args, m, route, goal, model)
+    return _fly_dry_run(args, m, route, goal, model)
+
+
+SHIPPED_MODEL = "models/nsidora.pt"
+
+
+def _obstacle_model(args):
+    """The obstacle model ``--perception`` names: oracle (dry runs only), nsidora (the shipped
+    model) or a checkpoint file."""
+    from pathlib import Path
+
+    if args.perception == "oracle":
+        if not args.dry_run:
             raise UsageError("--perception oracle exists only in the simulator: add --dry-run, "
-                             "or give a trained obstacle model (the NSIDORA issue adds them)")
-        raise UsageError("no trained obstacle model ships yet; fly with --dry-run")
-    return _fly_dry_run(args, m, route, goal)
+                             "or fly on a trained model (--perception nsidora or FILE)")
+        return None
+    from .perception.nsidora import NSIDORA
+    path = Path(args.perception)
+    if args.perception == "nsidora":
+        path = Path(__file__).resolve().parent.parent / SHIPPED_MODEL
+        if not path.exists():
+            raise UsageError(f"no trained model at {SHIPPED_MODEL}: train one with "
+                             f"`groundstation train depth`, or fly a dry run with "
+                             f"--perception oracle")
+    return NSIDORA(path)
 
 
-def _fly_dry_run(args, m, route, goal) -> int:
+def _fly_real(args, m, route, goal, model) -> int:
+    import asyncio
+
+    from .camera import CaptureCamera, parse_source
+    from .drone import Drone
+    from .mission import fly_to
+
+    print(f"flying {args.uri} on {model.name}, camera {args.camera}", flush=True)
+    asyncio.run(fly_to(Drone(mode=args.mode), args.uri, CaptureCamera(parse_source(args.camera)),
+                       model, m, route, progress=lambda line: print(line, flush=True),
+                       config=_flight_config(args), safety=args.safety, limit_s=args.timeout))
+    return 0
+
+
+def _flight_config(args):
     from .control.flight import FlightConfig
+    return FlightConfig(cruise=args.speed)
+
+
+def _fly_dry_run(args, m, route, goal, model) -> int:
     from .errors import FlightError
     from .sim.camera import Artefacts
     from .sim.dryrun import dry_run
     from .sim.world import CameraSpec
 
+    seen = "oracle (the simulator's exact distances)" if model is None else model.name
     print(f"dry run: simulated Crazyflie (seed {args.seed}) under cflib, MuJoCo world from "
-          f"{m.source}, perception: {args.perception} (the simulator's exact distances)"
-          if args.perception == "oracle" else "", flush=True)
-    result = dry_run(m, route, seed=args.seed,
+          f"{m.source}, perception: {seen}", flush=True)
+    result = dry_run(m, route, seed=args.seed, model=model,
                      progress=lambda line: print(line, flush=True),
                      camera=CameraSpec(hfov_deg=args.fov),
                      artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
-                     config=FlightConfig(cruise=args.speed), realtime=args.realtime,
+                     config=_flight_config(args), realtime=args.realtime,
                      limit_s=args.timeout, faults=args.inject, mode=args.mode,
                      safety=args.safety)
     speed = result.sim_time_s / max(result.wall_s, 1e-9)
@@ -181,6 +221,47 @@ def _fly_dry_run(args, m, route, goal) -> int:
     if result.truth_miss_m > 0.5:
         raise FlightError(f"the simulated drone landed {result.truth_miss_m:.2f} m from "
                           f"{goal.id} (its estimate drifted)")
+    return 0
+
+
+# ---------------------------------------------------------------------- dataset
+def cmd_dataset_depth(args) -> int:
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from .training.depth_data import generate, read_rows
+
+    out = Path(args.out)
+    have = len(read_rows(out)) if (out / "labels.csv").exists() else 0
+    if have >= args.frames:
+        print(f"{out}: already has {have} frames")
+        return 0
+    with tqdm(total=args.frames, initial=have, unit="frame", desc="rendering",
+              disable=args.quiet) as bar:
+        n = generate(out, args.maps, args.frames, args.seed, progress=bar.update)
+    print(f"{out}: {n} frames with window labels (labels.csv, frames/)")
+    return 0
+
+
+# ---------------------------------------------------------------------- train, eval
+def cmd_train_depth(args) -> int:
+    from .training.train_depth import train
+
+    record = train(args)
+    if record and int(__import__("os").environ.get("RANK", "0")) == 0:
+        print(f"{args.out}: best checkpoint (epoch with the lowest validation decision RMSE); "
+              f"last epoch: decision RMSE {record['decision_rmse_m']:.3f} m, danger F1 "
+              f"{record['danger_f1']:.3f}, safe F1 {record['safe_f1']:.3f}")
+    return 0
+
+
+def cmd_eval_depth(args) -> int:
+    from .training.eval_depth import run
+
+    result = run(args)
+    if args.json:
+        print(json.dumps(result))
     return 0
 
 
@@ -313,9 +394,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="fly a simulated Crazyflie (through cflib, on simulated time)")
     fly.add_argument("--camera", default="0", metavar="SRC",
                      help="real flights: video device index, file or URL (default 0)")
-    fly.add_argument("--perception", default="oracle", choices=["oracle"],
-                     help="obstacle distances: oracle = the simulator's exact ones "
-                          "(dry runs only; the default until a trained model ships)")
+    fly.add_argument("--perception", default="oracle", metavar="MODEL",
+                     help="obstacle distances: nsidora (the shipped models/nsidora.pt), a "
+                          "checkpoint FILE, or oracle (the simulator's exact distances, dry "
+                          "runs only; default until models/nsidora.pt ships)")
     fly.add_argument("--seed", type=int, default=0,
                      help="dry runs: textures, lights, people, sensor noise (default 0)")
     fly.add_argument("--speed", type=_number(0.1, 1.5), default=0.6,
@@ -342,6 +424,67 @@ def build_parser() -> argparse.ArgumentParser:
                      help="give up and land after this many seconds of flight "
                           "(default 30 s + 3× the cruise time of the route)")
     fly.set_defaults(func=cmd_fly)
+
+    dataset = sub.add_parser("dataset", help="make training data in the simulator")
+    dataset_sub = dataset.add_subparsers(dest="dataset_command", metavar="KIND")
+    dataset.set_defaults(func=lambda _args: dataset.print_help() or 2)
+    ddepth = dataset_sub.add_parser(
+        "depth", help="frames with left/centre/right obstacle distances",
+        description="Render frames along randomized flights (positions, headings, heights, "
+                    "obstacles, people, textures, lights, camera artefacts) with the three "
+                    "window labels. Resumable: run again with a larger --frames to add more.")
+    ddepth.add_argument("--out", required=True, metavar="DIR", help="where to write the set")
+    ddepth.add_argument("--maps", nargs="+", default=["maps/lab.yaml", "maps/office.yaml"],
+                        metavar="FILE", help="maps to fly in (default lab and office)")
+    ddepth.add_argument("--frames", type=_positive_int, default=10000,
+                        help="frames in the set (default 10000)")
+    ddepth.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    ddepth.add_argument("--quiet", action="store_true", help="no progress bar")
+    ddepth.set_defaults(func=cmd_dataset_depth)
+
+    train = sub.add_parser("train", help="train a network on recorded or rendered data")
+    train_sub = train.add_subparsers(dest="train_command", metavar="KIND")
+    train.set_defaults(func=lambda _args: train.print_help() or 2)
+    tdepth = train_sub.add_parser(
+        "depth", help="NSIDORA obstacle distances (or the two-stream baseline)",
+        description="Train NSIDOR-Net or the two-stream baseline on a depth data set. Runs "
+                    "unchanged under torchrun --nproc_per_node=N (DDP). Keeps the best "
+                    "checkpoint at --out and a resumable state at --out.state.")
+    tdepth.add_argument("--data", nargs="+", required=True, metavar="DIR",
+                        help="data set(s) made by `groundstation dataset depth`")
+    tdepth.add_argument("--out", required=True, metavar="FILE", help="checkpoint to write")
+    tdepth.add_argument("--discretization", choices=["nsid", "nud", "sid", "ud"], default="nsid")
+    tdepth.add_argument("--head", choices=["ordinal", "coral"], default="ordinal")
+    tdepth.add_argument("--model", choices=["nsidora", "two-stream"], default="nsidora")
+    tdepth.add_argument("--epochs", type=_positive_int, default=8)
+    tdepth.add_argument("--batch", type=_positive_int, default=32)
+    tdepth.add_argument("--lr", type=_number(1e-6, 1.0, above_low=True), default=2e-3)
+    tdepth.add_argument("--seed", type=int, default=0)
+    tdepth.add_argument("--workers", type=int, default=1, help="data loader processes (1)")
+    tdepth.add_argument("--max-steps", type=int, default=0,
+                        help="stop each epoch after this many steps (smoke tests)")
+    tdepth.add_argument("--resume", action="store_true", help="continue from --out.state")
+    tdepth.add_argument("--quiet", action="store_true", help="no progress bar or epoch lines")
+    tdepth.set_defaults(func=cmd_train_depth)
+
+    evaluate = sub.add_parser("eval", help="evaluate a trained network")
+    eval_sub = evaluate.add_subparsers(dest="eval_command", metavar="KIND")
+    evaluate.set_defaults(func=lambda _args: evaluate.print_help() or 2)
+    edepth = eval_sub.add_parser(
+        "depth", help="the NSIDORA paper's metrics on a data set",
+        description="Danger/safe accuracy, precision, recall, F1; decision-area RMSE; RMSE over "
+                    "the first 10 decision classes; per-class RMSE (and a PNG); batch-1 fps.")
+    edepth.add_argument("--model", required=True, metavar="FILE")
+    source = edepth.add_mutually_exclusive_group(required=True)
+    source.add_argument("--data", nargs="+", metavar="DIR", help="a depth data set")
+    source.add_argument("--map", metavar="FILE", help="render a fresh set from this map")
+    edepth.add_argument("--frames", type=_positive_int, default=1000)
+    edepth.add_argument("--seed", type=int, default=12345)
+    edepth.add_argument("--decoder", choices=["penalty", "dorn", "coral"], default=None,
+                        help="ordinal decoder (default: penalty; coral for a CORAL head)")
+    edepth.add_argument("--plot", metavar="PNG", help="write the per-class RMSE chart here")
+    edepth.add_argument("--json", action="store_true", help="last line: one JSON object")
+    edepth.set_defaults(func=cmd_eval_depth)
 
     camera = sub.add_parser("camera", help="check a camera")
     camera_sub = camera.add_subparsers(dest="camera_command", metavar="CAMERACOMMAND")

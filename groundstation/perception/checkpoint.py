@@ -12,6 +12,7 @@ architecture builds from the file's config.
 """
 from __future__ import annotations
 
+import importlib
 import pickle
 import zipfile
 from pathlib import Path
@@ -51,6 +52,8 @@ def save(path: str | Path, arch: str, model: torch.nn.Module, config: dict,
 def load(path: str | Path, expect: str | None = None) -> tuple[torch.nn.Module, dict]:
     """The model (eval mode) and the checkpoint dict, or a CheckpointError saying what is wrong
     with the file and what to do."""
+    importlib.import_module(".nsidora", __package__)  # registers the architectures that ship
+
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: no such model file" if not path.exists() else

@@ -1,0 +1,243 @@
+"""Obstacle-distance data: frames rendered along randomized flights in the simulated world,
+each with the three window labels, and the loader the trainers use.
+
+On disk (a user's own recordings can be written the same way)::
+
+    DIR/frames/000000.jpg …        the camera frames, 256×160 (any size is resized on load)
+    DIR/labels.csv                 one row per frame, in flight order:
+        frame,flight,seq,t,map,world_seed,x,y,z,yaw,left,centre,right
+    DIR/info.json                  how the set was made (command, maps, seed, counts)
+
+``left, centre, right`` are metres to the nearest surface along horizontal rays at the
+camera's height through each window's pixel columns. Rows with the same ``flight`` are
+consecutive frames of one flight at ``seq`` order (the two-stream model needs the previous one).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import UsageError
+from ..maps import CorridorMap, Obstacle, load_map
+
+FIELDS = ("frame", "flight", "seq", "t", "map", "world_seed", "x", "y", "z", "yaw", "left",
+          "centre", "right")
+FRAMES_PER_FLIGHT = 16
+FPS = 15.0
+
+
+@dataclass
+class Row:
+    frame: str
+    flight: int
+    seq: int
+    t: float
+    map: str
+    world_seed: int
+    x: float
+    y: float
+    z: float
+    yaw: float
+    left: float
+    centre: float
+    right: float
+
+
+def random_obstacles(m: CorridorMap, rng: np.random.Generator, n: int) -> list[Obstacle]:
+    """Boxes in the corridors, leaving at least a 0.7 m gap beside them."""
+    out = []
+    for _ in range(n * 5):
+        if len(out) >= n:
+            break
+        c = m.corridors[int(rng.integers(len(m.corridors)))]
+        (x0, y0), (x1, y1) = c.ends
+        u = rng.uniform(0.15, 0.85)
+        cx, cy = x0 + u * (x1 - x0), y0 + u * (y1 - y0)
+        w = rng.uniform(0.25, min(0.9, c.width - 0.8))
+        h = rng.uniform(0.25, 0.9)
+        off = rng.uniform(-(c.width - w) / 2, (c.width - w) / 2) * 0.9
+        length = math.dist(c.ends[0], c.ends[1])
+        nx, ny = -(y1 - y0) / length, (x1 - x0) / length
+        cx, cy = cx + nx * off, cy + ny * off
+        out.append(Obstacle((cx - w / 2, cy - h / 2), (cx + w / 2, cy + h / 2),
+                            float(rng.uniform(0.5, 2.0))))
+    return out
+
+
+def _free_pose(m, world, rng) -> tuple[float, float, float, float]:
+    """A random pose in free space, at least 0.15 m from anything, heading mostly along a
+    corridor, sometimes straight at a wall or obstacle from close by."""
+    for _ in range(200):
+        c = m.corridors[int(rng.integers(len(m.corridors)))]
+        (x0, y0), (x1, y1) = c.ends
+        u = rng.uniform(-0.1, 1.1)
+        half = c.width / 2 - 0.15
+        length = math.dist(c.ends[0], c.ends[1])
+        nx, ny = -(y1 - y0) / length, (x1 - x0) / length
+        off = rng.uniform(-half, half)
+        x, y = x0 + u * (x1 - x0) + nx * off, y0 + u * (y1 - y0) + ny * off
+        z = float(rng.uniform(0.5, min(1.8, m.ceiling - 0.4)))
+        if not m.is_free(x, y, margin=0.15) or world.collision(x, y, z):
+            continue
+        along = math.degrees(math.atan2(y1 - y0, x1 - x0)) + (180.0 if rng.random() < 0.5 else 0)
+        yaw = along + rng.normal(0, 25) if rng.random() < 0.7 else rng.uniform(-180, 180)
+        if rng.random() < 0.3:  # close up to whatever is ahead: the danger class needs frames
+            ahead = world.window_distances(x, y, z, yaw)[1]
+            if math.isfinite(ahead) and ahead > 0.8:
+                step = ahead - rng.uniform(0.15, 0.7)
+                cx = x + step * math.cos(math.radians(yaw))
+                cy = y + step * math.sin(math.radians(yaw))
+                if m.is_free(cx, cy, margin=0.12) and not world.collision(cx, cy, z):
+                    x, y = cx, cy
+        return x, y, z, float(yaw)
+    raise UsageError(f"{m.source}: found no free place to put the camera")
+
+
+def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
+             world_seeds_per_map: int = 8, clutter: bool = True) -> int:
+    """Render ``frames`` frames into ``out`` (resumable: existing rows are kept and the count
+    continues). ``clutter=False`` leaves out random obstacles and people (the map's own
+    obstacles stay), so a frame's world is rebuilt from its map and world seed alone.
+    Returns the number of frames in the set."""
+    from ..sim.camera import Artefacts
+    from ..sim.world import MapWorld
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "frames").mkdir(exist_ok=True)
+    labels = out / "labels.csv"
+    rows = read_rows(out) if labels.exists() else []
+    done = len(rows)
+    flight = (rows[-1].flight + 1) if rows else 0
+    loaded = [load_map(p) for p in maps]
+    rng = np.random.default_rng([seed, done])
+    new_file = not labels.exists()
+    with labels.open("a", newline="") as fh:
+        writer = csv.writer(fh)
+        if new_file:
+            writer.writerow(FIELDS)
+        world = None
+        while done < frames:
+            if world is None or flight % 4 == 0:  # a new building every few flights
+                if world is not None:
+                    world.close()
+                mi = int(rng.integers(len(loaded)))
+                m = loaded[mi]
+                wseed = int(seed * 1000 + rng.integers(world_seeds_per_map * 1000))
+                obstacles = random_obstacles(m, rng, int(rng.integers(0, 4))) if clutter else []
+                people = [(p.path, p.speed) for p in m.people] + [
+                    ([tuple(c.ends[0]), tuple(c.ends[1])], float(rng.uniform(0.6, 1.4)))
+                    for c in rng.choice(m.corridors, int(rng.integers(0, 3)))] if clutter else []
+                world = MapWorld(m, wseed, obstacles=obstacles, people=people)
+                map_name = Path(maps[mi]).stem
+            artefacts = Artefacts(noise=float(rng.uniform(0, 10)), blur=float(rng.uniform(0, 1.2)),
+                                  colour_shift=float(rng.uniform(0, 10)),
+                                  chroma_offset=int(rng.integers(0, 3)), dropout=0.02)
+            x, y, z, yaw = _free_pose(m, world, rng)
+            speed, yaw_rate = rng.uniform(0.0, 0.8), rng.normal(0, 30)
+            t0 = float(rng.uniform(0, 60))
+            for k in range(min(FRAMES_PER_FLIGHT, frames - done)):
+                t = t0 + k / FPS
+                world.advance_to(t)
+                if world.collision(x, y, z):
+                    break
+                image = cv2.cvtColor(world.render(x, y, z, yaw), cv2.COLOR_RGB2BGR)
+                image = artefacts.apply(image, rng)
+                left, centre, right = world.window_distances(x, y, z, yaw)
+                name = f"{done:06d}.jpg"
+                cv2.imwrite(str(out / "frames" / name), image, [cv2.IMWRITE_JPEG_QUALITY, 92])
+                writer.writerow([name, flight, k, f"{t:.3f}", map_name, wseed, f"{x:.3f}",
+                                 f"{y:.3f}", f"{z:.3f}", f"{yaw:.2f}", f"{min(left, 99):.3f}",
+                                 f"{min(centre, 99):.3f}", f"{min(right, 99):.3f}"])
+                done += 1
+                if progress:
+                    progress(1)
+                nx = x + speed / FPS * math.cos(math.radians(yaw))
+                ny = y + speed / FPS * math.sin(math.radians(yaw))
+                if not m.is_free(nx, ny, margin=0.12):
+                    speed = 0.0
+                else:
+                    x, y = nx, ny
+                yaw += yaw_rate / FPS
+            fh.flush()
+            flight += 1
+        if world is not None:
+            world.close()
+    info = {"frames": done, "maps": maps, "seed": seed, "fields": FIELDS}
+    (out / "info.json").write_text(json.dumps(info, indent=1))
+    return done
+
+
+def read_rows(data: Path) -> list[Row]:
+    path = Path(data) / "labels.csv"
+    if not path.exists():
+        raise UsageError(f"{data}: no labels.csv here; make a set with `groundstation dataset "
+                         f"depth --out {data}`")
+    rows = []
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        missing = set(FIELDS) - set(reader.fieldnames or ())
+        if missing:
+            raise UsageError(f"{path}: missing columns {sorted(missing)}")
+        for i, r in enumerate(reader):
+            try:
+                rows.append(Row(r["frame"], int(r["flight"]), int(r["seq"]), float(r["t"]),
+                                r["map"], int(r["world_seed"]), float(r["x"]), float(r["y"]),
+                                float(r["z"]), float(r["yaw"]), float(r["left"]),
+                                float(r["centre"]), float(r["right"])))
+            except (ValueError, KeyError) as e:
+                raise UsageError(f"{path}: row {i + 2}: {e}") from None
+    return rows
+
+
+class DepthFrames:
+    """Frames and labels of a data set, with the previous frame of each flight at hand.
+    ``split``: "train" or "val" (every 10th flight; the last flight of a set with fewer than
+    ten) or "all"."""
+
+    def __init__(self, data, split: str = "all"):
+        roots = [Path(d) for d in (data if isinstance(data, (list, tuple)) else [data])]
+        rows, self._roots = [], []
+        for n, root in enumerate(roots):  # several sets: flights renumbered apart
+            for r in read_rows(root):
+                r.flight += n * 1_000_000
+                rows.append(r)
+                self._roots.append(root)
+        self.root = roots[0]
+        flights = {r.flight for r in rows}
+        val = {f for f in flights if f % 10 == 9} or ({max(flights)} if len(flights) > 1
+                                                      else set())
+        keep = [i for i, r in enumerate(rows) if split == "all" or
+                (r.flight in val) == (split == "val")]
+        self.rows = [rows[i] for i in keep]
+        self._roots = [self._roots[i] for i in keep]
+        rows = self.rows
+        self._index = {(r.flight, r.seq): i for i, r in enumerate(rows)}
+        self.labels = np.array([[r.left, r.centre, r.right] for r in rows], dtype=np.float32)
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def image(self, i: int) -> np.ndarray:
+        path = self._roots[i] / "frames" / self.rows[i].frame
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if img is None:
+            raise UsageError(f"{path}: missing or unreadable frame")
+        if img.shape[:2] != (160, 256):
+            img = cv2.resize(img, (256, 160), interpolation=cv2.INTER_AREA)
+        return img
+
+    def previous(self, i: int) -> int:
+        """Index of the frame before ``i`` in its flight (itself for the first)."""
+        r = self.rows[i]
+        return self._index.get((r.flight, r.seq - 1), i)
+
+
+def workers() -> int:
+    return max(1, min(4, (os.cpu_count() or 2) - 1))

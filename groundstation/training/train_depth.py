@@ -1,0 +1,218 @@
+"""Training the obstacle-distance networks: ``groundstation train depth``.
+
+One loop for NSIDOR-Net (ordinal or CORAL head, any discretization) and the two-stream
+baseline; it runs as one process or under ``torchrun --nproc_per_node=N`` (DDP, gloo on the
+CPU, NCCL on GPUs) without change. Rank 0 validates each epoch, keeps the best checkpoint
+(lowest validation decision-area RMSE) and a resumable state beside it.
+"""
+from __future__ import annotations
+
+import datetime
+import json
+import math
+import os
+import random
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch.utils.data import DataLoader, Dataset
+from torch.utils.data.distributed import DistributedSampler
+
+from ..errors import UsageError
+from ..perception import checkpoint
+from ..perception.discretization import Discretization
+from ..perception.nsidora import NSIDORNet, TwoStreamNet, flow_input, ordinal_loss
+from .depth_data import DepthFrames
+from .depth_metrics import evaluate_predictions
+
+
+class TorchFrames(Dataset):
+    """(image, [flow,] distances) samples; ``augment`` mirrors (swapping left and right)
+    and jitters brightness and contrast."""
+
+    def __init__(self, frames: DepthFrames, two_stream: bool, augment: bool, seed: int):
+        self.frames, self.two_stream, self.augment = frames, two_stream, augment
+        self.seed = seed
+
+    def __len__(self):
+        return len(self.frames)
+
+    def __getitem__(self, i):
+        rng = np.random.default_rng([self.seed, i, int(time.monotonic_ns() % 1000)]) \
+            if self.augment else None
+        img = self.frames.image(i)
+        y = self.frames.labels[i].copy()
+        flow = flow_input(self.frames.image(self.frames.previous(i)), img) \
+            if self.two_stream else None
+        if rng is not None:
+            if rng.random() < 0.5:
+                img = img[:, ::-1]
+                y = y[::-1].copy()
+                if flow is not None:
+                    flow = flow[:, ::-1].copy()
+                    flow[..., 1] = (0.5 - flow[..., 1]) % 1.0  # the flow's angle mirrors too
+            img = np.clip(img.astype(np.float32) * rng.uniform(0.75, 1.25)
+                          + rng.uniform(-20, 20), 0, 255)
+        x = torch.from_numpy(np.ascontiguousarray(img[:, :, ::-1]).astype(np.float32) / 255.0
+                             ).permute(2, 0, 1)
+        out = [x]
+        if flow is not None:
+            out.append(torch.from_numpy(np.ascontiguousarray(flow)).permute(2, 0, 1))
+        out.append(torch.from_numpy(y))
+        return tuple(out)
+
+
+def _setup_distributed() -> tuple[int, int]:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return (dist.get_rank() if world > 1 else 0), world
+
+
+def predict(model, batch, disc: Discretization, kind: str, decoder: str = "penalty"):
+    """Distances (B×3, metres) and, for ordinal models, the probabilities (B×3×(K−1))."""
+    if kind == "two-stream":
+        out = model(batch[0], batch[1])
+        return torch.exp(out) - disc.delta, None
+    probs = torch.sigmoid(model(batch[0]))
+    labels = probs > 0.5
+    if decoder == "dorn":
+        d = disc.decode_dorn(labels)
+    elif decoder == "coral":
+        d = disc.decode_coral(probs)
+    else:
+        d = disc.decode_penalty(labels)
+    return d, probs
+
+
+def train(args) -> dict:
+    rank, world = _setup_distributed()
+    torch.manual_seed(args.seed + rank)
+    random.seed(args.seed + rank)
+    np.random.seed(args.seed + rank)
+    torch.set_num_threads(max(1, (os.cpu_count() or 2) // world))
+    disc = Discretization(args.discretization)
+    kind = args.model
+    config = {"model": kind, "K": disc.K, "head": args.head,
+              "discretization": {"strategy": disc.strategy, "K": disc.K, "d_low": disc.d_low,
+                                 "d_high": disc.d_high, "D0": disc.D0, "DK": disc.DK}}
+    model = TwoStreamNet() if kind == "two-stream" else NSIDORNet(disc.K, args.head)
+    model = model.to(memory_format=torch.channels_last)
+    train_set = DepthFrames(args.data, "train")
+    val_set = DepthFrames(args.data, "val")
+    if len(train_set) == 0 or len(val_set) == 0:
+        raise UsageError(f"{args.data}: need frames in both the training and the validation "
+                         f"split (every 10th flight); make a larger set")
+    if args.max_steps:
+        train_set.rows = train_set.rows[:args.max_steps * args.batch * world]
+        train_set.labels = train_set.labels[:len(train_set.rows)]
+    ds = TorchFrames(train_set, kind == "two-stream", True, args.seed)
+    sampler = DistributedSampler(ds, world, rank, shuffle=True, seed=args.seed) \
+        if world > 1 else None
+    loader = DataLoader(ds, batch_size=args.batch, shuffle=sampler is None, sampler=sampler,
+                        num_workers=args.workers, drop_last=True,
+                        generator=torch.Generator().manual_seed(args.seed),
+                        persistent_workers=args.workers > 0)
+    net = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
+    opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
+    per_epoch = max(1, min(len(loader), args.max_steps or len(loader)))
+    steps_total = args.epochs * per_epoch
+
+    def lr_at(step: int) -> float:  # warm-up then cosine, from the step alone (resumable)
+        u = step / max(steps_total, 1)
+        return args.lr * (u / 0.1 if u < 0.1 else 0.5 * (1 + math.cos(math.pi * (u - 0.1) / 0.9)))
+    out = Path(args.out)
+    state_path = out.with_name(out.name + ".state")
+    start_epoch, best, history = 0, math.inf, []
+    if args.resume and state_path.exists():
+        st = torch.load(state_path, map_location="cpu", weights_only=True)
+        model.load_state_dict(st["model"])
+        opt.load_state_dict(st["opt"])
+        start_epoch, best, history = st["epoch"], st["best"], json.loads(st["history"])
+    show = rank == 0 and not args.quiet
+    for epoch in range(start_epoch, args.epochs):
+        if sampler is not None:
+            sampler.set_epoch(epoch)
+        net.train()
+        t0, seen, total = time.monotonic(), 0, 0.0
+        bar = None
+        if show:
+            from tqdm import tqdm
+            bar = tqdm(total=len(loader), desc=f"epoch {epoch + 1}/{args.epochs}", unit="step",
+                       file=sys.stderr)
+        for step, batch in enumerate(loader):
+            y = batch[-1]
+            if kind == "two-stream":
+                out_ = net(batch[0].contiguous(memory_format=torch.channels_last),
+                           batch[1].contiguous(memory_format=torch.channels_last))
+                loss = torch.nn.functional.smooth_l1_loss(
+                    out_, torch.log(y.clamp(disc.D0, disc.DK) + disc.delta))
+            else:
+                logits = net(batch[0].contiguous(memory_format=torch.channels_last))
+                loss = ordinal_loss(logits, torch.from_numpy(disc.targets(y.numpy())))
+            for group in opt.param_groups:
+                group["lr"] = lr_at(epoch * per_epoch + step)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(y)
+            seen += len(y)
+            if bar:
+                bar.update(1)
+                bar.set_postfix(loss=f"{total / seen:.3f}")
+            if args.max_steps and step + 1 >= args.max_steps:
+                break
+        if bar:
+            bar.close()
+        record = {"epoch": epoch + 1, "train_loss": total / max(seen, 1),
+                  "images_per_s": seen * world / max(time.monotonic() - t0, 1e-9)}
+        if rank == 0:
+            metrics = validate(model, val_set, disc, kind, args)
+            record.update(metrics)
+            history.append(record)
+            score = metrics["decision_rmse_m"]
+            if score < best:
+                best = score
+                checkpoint.save(out, "two-stream" if kind == "two-stream" else "nsidora",
+                                model, config, _meta(args, record, history))
+            torch.save({"model": model.state_dict(), "opt": opt.state_dict(),
+                        "epoch": epoch + 1, "best": best,
+                        "history": json.dumps(history)}, state_path)
+            if not args.quiet:
+                print(f"epoch {epoch + 1}: loss {record['train_loss']:.4f}, "
+                      f"val decision RMSE {metrics['decision_rmse_m']:.3f} m, danger F1 "
+                      f"{metrics['danger_f1']:.3f}, safe F1 {metrics['safe_f1']:.3f}, "
+                      f"{record['images_per_s']:.0f} images/s", file=sys.stderr, flush=True)
+        if world > 1:
+            dist.barrier()
+    if world > 1:
+        dist.destroy_process_group()
+    return history[-1] if history else {}
+
+
+@torch.inference_mode()
+def validate(model, frames: DepthFrames, disc, kind, args) -> dict:
+    model.eval()
+    ds = TorchFrames(frames, kind == "two-stream", False, 0)
+    loader = DataLoader(ds, batch_size=64, num_workers=0)
+    preds, trues = [], []
+    for batch in loader:
+        inputs = [b.contiguous(memory_format=torch.channels_last) for b in batch[:-1]]
+        d, _ = predict(model, inputs, disc, kind,
+                       "coral" if getattr(args, "head", "ordinal") == "coral" else "penalty")
+        preds.append(d.numpy())
+        trues.append(batch[-1].numpy())
+    model.train()
+    return evaluate_predictions(np.concatenate(preds), np.concatenate(trues), disc)
+
+
+def _meta(args, record, history) -> dict:
+    return {"command": " ".join(sys.argv[:1] + [a for a in sys.argv[1:]]),
+            "seed": args.seed, "data": [str(d) for d in args.data],
+            "date": datetime.date.today().isoformat(), "epochs": record["epoch"],
+            "val": {k: v for k, v in record.items() if isinstance(v, (int, float))},
+            "history": json.dumps(history)}

@@ -1,0 +1,194 @@
+"""NSIDORA: discretizations, decoders, the network, labels, training (also under DDP)."""
+import math
+import os
+import subprocess
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from groundstation.maps import load_map
+from groundstation.perception import checkpoint
+from groundstation.perception.discretization import Discretization
+from groundstation.perception.nsidora import (NSIDORA, WINDOWS, CoralBlock, NSIDORNet,
+                                              TwoStreamNet, ordinal_loss)
+from groundstation.sim.world import MapWorld
+from groundstation.training.depth_data import DepthFrames, generate
+from groundstation.training.depth_metrics import evaluate_predictions
+from groundstation.types import Frame
+
+
+# ---------------------------------------------------------------------- discretizations
+def test_nsid_thresholds_follow_equation_3():
+    d = Discretization("nsid")
+    e = d.edges_m
+    assert len(e) == d.K + 1 and e[0] == 0.0 and e[-1] == 10.0
+    assert e[1] == pytest.approx(d.d_low) and e[d.K - 1] == pytest.approx(d.d_high)
+    ratios = np.diff(np.log(d.thresholds[1:d.K]))
+    assert np.allclose(ratios, ratios[0])  # log-uniform in the offset space (d + Δ)
+    assert d.thresholds[1] == pytest.approx(1.0)  # d_L + Δ = 1, as in the paper
+    assert np.all(np.diff(e[1:d.K]) > 0) and np.all(np.diff(np.diff(e[1:d.K])) > 0)  # widening
+
+
+def test_other_strategies():
+    ud, sid, nud = Discretization("ud"), Discretization("sid"), Discretization("nud")
+    assert np.allclose(np.diff(ud.edges_m), 10.0 / 15)
+    assert np.allclose(np.diff(np.log(sid.thresholds)), np.log(sid.thresholds[1] / sid.thresholds[0]))
+    mid = np.diff(nud.edges_m[1:nud.K])
+    assert np.allclose(mid, mid[0]) and nud.edges_m[1] == pytest.approx(0.5)
+    with pytest.raises(ValueError):
+        Discretization("nsid", d_low=3.0, d_high=2.0)
+
+
+@pytest.mark.parametrize("strategy", ["nsid", "nud", "sid", "ud"])
+def test_classes_at_thresholds_and_beyond_the_range(strategy):
+    d = Discretization(strategy)
+    e = d.edges_m
+    for k in range(1, d.K):
+        assert d.classify(e[k]) == k  # a value on a threshold belongs to the interval above
+        assert d.classify(e[k] - 1e-6) == k - 1
+    assert d.classify(-3.0) == 0 and d.classify(0.0) == 0  # below D_0
+    assert d.classify(50.0) == d.K - 1 and d.classify(math.inf) == d.K - 1  # above D_K
+    t = d.targets([e[3], 50.0, -1.0])
+    assert t.shape == (3, d.K - 1)
+    assert t[0].tolist() == [1, 1, 1] + [0] * (d.K - 4)
+    assert t[1].all() and not t[2].any()
+
+
+def test_decoders_agree_on_consistent_labels_and_differ_on_inconsistent_ones():
+    d = Discretization()
+    mids = d.midpoints_m()
+    for c in range(d.K):
+        labels = torch.tensor([1.0] * c + [0.0] * (d.K - 1 - c))
+        assert float(d.decode_dorn(labels)) == pytest.approx(mids[c])
+        assert float(d.decode_penalty(labels)) == pytest.approx(mids[c], abs=1e-5)
+    bad = torch.tensor([1, 1, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], dtype=torch.float32)
+    assert float(d.decode_dorn(bad)) == pytest.approx(mids[3])  # counts three
+    pen = float(d.decode_penalty(bad))
+    assert mids[2] < pen < mids[3]  # the late 1 counts half
+    worse = torch.tensor([1, 0, 0, 0, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0], dtype=torch.float32)
+    assert float(d.decode_penalty(worse)) < float(d.decode_dorn(worse))
+    probs = torch.tensor([0.9, 0.8, 0.6, 0.4, 0.1] + [0.05] * 9)
+    assert float(d.decode_coral(probs)) == pytest.approx(mids[3])
+
+
+# ---------------------------------------------------------------------- the networks
+def test_nsidor_net_shapes_and_windows():
+    net = NSIDORNet(15).eval()
+    x = torch.rand(2, 3, 160, 256)
+    with torch.no_grad():
+        assert net.features(x).shape == (2, 128, 5, 8)  # the paper's 128×5×8
+        out = net(x)
+    assert out.shape == (2, 3, 14)
+    assert WINDOWS == ((0, 4), (2, 6), (4, 8))  # overlapping 128×5×4 windows
+    assert all(h.fc.in_features == 128 * 5 * 4 for h in net.heads)
+    loss = ordinal_loss(out, torch.ones_like(out))
+    assert loss.item() > 0
+
+
+def test_coral_head_is_rank_consistent():
+    head = CoralBlock(10, 14)
+    with torch.no_grad():
+        head.steps.normal_()
+        p = torch.sigmoid(head(torch.randn(50, 10)))
+    assert torch.all(p[:, 1:] <= p[:, :-1] + 1e-6)
+
+
+def test_two_stream_regresses_three_distances():
+    net = TwoStreamNet().eval()
+    with torch.no_grad():
+        assert net(torch.rand(1, 3, 160, 256), torch.rand(1, 3, 160, 256)).shape == (1, 3)
+
+
+def test_metrics_count_danger_safe_and_decision_areas():
+    d = Discretization()
+    true = np.array([0.2, 0.3, 1.0, 1.5, 5.0, 6.0])
+    pred = np.array([0.25, 0.7, 1.1, 1.5, 5.5, 1.9])
+    m = evaluate_predictions(pred, true, d)
+    assert m["danger"]["support"] == 2 and m["danger"]["recall"] == 0.5
+    assert m["danger"]["precision"] == 1.0
+    assert m["safe"]["recall"] == 0.5 and m["safe"]["precision"] == 1.0
+    assert m["decision_rmse_m"] == pytest.approx(math.sqrt((0.1 ** 2 + 0) / 2))
+
+
+# ---------------------------------------------------------------------- data and training
+@pytest.fixture(scope="module")
+def tiny_set(tmp_path_factory):
+    out = tmp_path_factory.mktemp("depth")
+    generate(out, ["maps/lab.yaml"], 48, seed=3, clutter=False)
+    return out
+
+
+def test_labels_are_the_world_geometry_at_each_frame(tiny_set):
+    frames = DepthFrames(tiny_set)
+    assert len(frames) == 48
+    lab = load_map("maps/lab.yaml")
+    worlds = {}
+    for i, r in enumerate(frames.rows[::6]):
+        w = worlds.setdefault(r.world_seed, MapWorld(lab, r.world_seed, people=[]))
+        want = w.window_distances(r.x, r.y, r.z, r.yaw)
+        assert [r.left, r.centre, r.right] == pytest.approx(want, abs=2e-3)
+        assert frames.image(i * 6).shape == (160, 256, 3)
+    by_flight = {}
+    for r in frames.rows:
+        by_flight.setdefault(r.flight, []).append(r.seq)
+    assert all(seqs == list(range(len(seqs))) for seqs in by_flight.values())
+    assert frames.previous(1) == 0 or frames.rows[1].seq == 0
+
+
+def _args(data, out, **kw):
+    base = dict(data=[str(data)], out=str(out), discretization="nsid", head="ordinal",
+                model="nsidora", epochs=1, batch=8, lr=2e-3, seed=0, workers=0,
+                max_steps=0, resume=False, quiet=True)
+    base.update(kw)
+    return SimpleNamespace(**base)
+
+
+def test_a_tiny_training_run_lowers_the_loss_and_keeps_a_loadable_checkpoint(tiny_set, tmp_path):
+    from groundstation.training.train_depth import train
+    torch.manual_seed(0)
+    out = tmp_path / "tiny.pt"
+    record = train(_args(tiny_set, out, epochs=4))
+    state = torch.load(str(out) + ".state", weights_only=True)
+    history = __import__("json").loads(state["history"])
+    losses = [h["train_loss"] for h in history]
+    assert len(losses) >= 1 and record["epoch"] == 4
+    assert min(losses[1:]) < losses[0]
+    model = NSIDORA(out)
+    img = DepthFrames(tiny_set).image(0)
+    d = model(Frame(1.0, img, 1, "test"))
+    assert d.t == 1.0 and all(0.0 <= v <= 10.0 for v in d.as_tuple())
+    # Resume: the state file continues the run where it stopped.
+    resumed = train(_args(tiny_set, out, epochs=5, resume=True))
+    assert resumed["epoch"] == 5
+
+
+def test_training_runs_under_torchrun_with_two_processes(tiny_set, tmp_path):
+    import socket
+    out = tmp_path / "ddp.pt"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    with socket.socket() as s:  # torchrun's static rendezvous needs a real port
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2",
+         f"--master_port={port}",
+         "-m", "groundstation", "train", "depth", "--data", str(tiny_set), "--out", str(out),
+         "--epochs", "1", "--max-steps", "2", "--batch", "4", "--workers", "0", "--quiet"],
+        capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    model, ck = checkpoint.load(out, expect="nsidora")
+    assert ck["meta"]["epochs"] == 1
+
+
+def test_a_two_stream_checkpoint_is_not_an_nsidora_model(tmp_path):
+    path = tmp_path / "ts.pt"
+    checkpoint.save(path, "two-stream", TwoStreamNet(), {"model": "two-stream"})
+    with pytest.raises(checkpoint.CheckpointError, match="where a 'nsidora' model is needed"):
+        NSIDORA(path)
+    bad = tmp_path / "shapes.pt"
+    checkpoint.save(bad, "nsidora", NSIDORNet(15), {"model": "nsidora", "K": 9})
+    with pytest.raises(checkpoint.CheckpointError, match="shape"):
+        NSIDORA(bad)
