@@ -315,6 +315,14 @@ def cmd_model_check(args) -> int:
 def cmd_bench(args) -> int:
     from .bench import link
 
+    if args.what in ("perception", "all"):
+        from .bench import perception
+        print("measuring perception (about 20 s)…", file=sys.stderr, flush=True)
+        result = perception.run(seconds=min(args.seconds, 3.0), threads=args.threads)
+        if args.json:
+            print(json.dumps({"perception": result} if args.what == "all" else result))
+        else:
+            print(perception.format_table(result))
     if args.what in ("link", "all"):
         print("measuring the link (about 30 s)…", file=sys.stderr, flush=True)
         result = link.run(seconds=args.seconds, connects=args.connects)
@@ -511,13 +519,15 @@ def build_parser() -> argparse.ArgumentParser:
     mcheck.set_defaults(func=cmd_model_check)
 
     bench = sub.add_parser("bench", help="measure speed and timing, print the figures")
-    bench.add_argument("what", nargs="?", default="all", choices=["link", "all"],
+    bench.add_argument("what", nargs="?", default="all", choices=["link", "perception", "all"],
                        help="which benchmark (default all)")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--seconds", type=_seconds, default=10.0,
                        help="length of the streaming test (default 10 s)")
     bench.add_argument("--connects", type=_positive_int, default=5,
                        help="connections to time (default 5)")
+    bench.add_argument("--threads", type=_positive_int, default=1,
+                       help="perception: CPU threads for inference (default 1, as in flight)")
     bench.set_defaults(func=cmd_bench)
     return p
 

@@ -156,3 +156,18 @@ def test_fly_usage_errors_exit_2(argv, capsys):
 def test_a_real_flight_without_a_trained_model_is_refused(capsys):
     assert cli.main(["fly", "--to", "room235", "--uri", "radio://0/80/2M/E7E7E7E7E7"]) == 2
     assert "oracle exists only in the simulator" in capsys.readouterr().err
+
+
+def test_the_shipped_nsidora_model_flies_to_room235_and_round_the_box():
+    """The learned perception in the loop (issue 4's model): the quick start's flight and the
+    corridor obstacle, on the seeds the model card reports."""
+    from groundstation.perception.nsidora import NSIDORA
+    model = NSIDORA("models/nsidora.pt")
+    lab = load_map("maps/lab.yaml")
+    result = dry_run(lab, plan(lab, "room235"), seed=0, model=model, progress=lambda _: None)
+    assert result.error is None, result.error
+    assert result.truth_miss_m < 0.5
+    m = parse_map(STRAIGHT_WITH_BOX, "box-in-the-way")
+    result = dry_run(m, plan(m, "end"), seed=4, model=model, progress=lambda _: None)
+    assert result.error is None and not result.crashed, result.error
+    assert box_clearance(result.trajectory, ((4.0, -0.5), (4.6, 0.2))) > DRONE_RADIUS

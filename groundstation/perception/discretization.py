@@ -98,8 +98,15 @@ class Discretization:
         return (np.arange(self.K - 1) < c[..., None]).astype(np.float32)
 
     def midpoints_m(self) -> np.ndarray:
+        """Each class's representative distance: its interval's midpoint — except NSID's and
+        NUD's safe class, an open-ended "at least d_H" (2–10 m), which stands for d_H itself:
+        its midpoint (6 m) would make one misread decision frame cost more RMSE than a
+        hundred good ones, and "at least 2 m" is what the controller needs to know."""
         t = self.thresholds
-        return (t[:-1] + t[1:]) / 2 - self.delta
+        mids = (t[:-1] + t[1:]) / 2 - self.delta
+        if self.strategy in ("nsid", "nud"):
+            mids[-1] = self.d_high
+        return mids
 
     # -------------------------------------------------------------- decoders
     def decode_dorn(self, labels) -> torch.Tensor:

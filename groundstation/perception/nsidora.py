@@ -166,13 +166,35 @@ def _register() -> None:
 _register()
 
 
+def onnx_session(model: nn.Module, inputs: tuple, threads: int = 1):
+    """An onnxruntime session of ``model`` (exported in memory), or None without onnxruntime."""
+    try:
+        import onnxruntime as ort
+    except ImportError:
+        return None
+    import io
+    import warnings
+    buf = io.BytesIO()
+    names = [f"x{i}" for i in range(len(inputs))]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(model, inputs, buf, dynamo=False, input_names=names,
+                          output_names=["y"])
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    return ort.InferenceSession(buf.getvalue(), opts, providers=["CPUExecutionProvider"])
+
+
 class NSIDORA:
     """A trained NSIDOR-Net as the flight's obstacle model: frame → WindowDistances, batch-1,
-    channels-last, on the inference thread (``threaded``), penalty-decoded (rank-consistent
-    heads count their probabilities)."""
+    on the inference thread (``threaded``), penalty-decoded (rank-consistent heads count their
+    probabilities). ``backend``: "onnx" (onnxruntime, the fastest here) or "torch"
+    (channels-last, inference mode)."""
     threaded = True
 
-    def __init__(self, path, decoder: str | None = None, threads: int = 1):
+    def __init__(self, path, decoder: str | None = None, threads: int = 1,
+                 backend: str = "onnx"):
         from . import checkpoint
         model, ck = checkpoint.load(path, expect="nsidora")
         self.model = model.to(memory_format=torch.channels_last)
@@ -180,14 +202,24 @@ class NSIDORA:
         self.decoder = decoder or ("coral" if ck["config"].get("head") == "coral" else "penalty")
         self.name = f"nsidora:{Path(str(path)).name}"
         self.threads = threads
+        self.session = onnx_session(model, (torch.zeros(1, 3, *INPUT_HW),), threads) \
+            if backend == "onnx" else None
+        self.backend = "onnx" if self.session is not None else "torch"
+
+    def probabilities(self, bgr: np.ndarray) -> torch.Tensor:
+        x = to_tensor(bgr)
+        if self.session is not None:
+            logits = torch.from_numpy(self.session.run(None, {"x0": x.numpy()})[0])
+        else:
+            if torch.get_num_threads() != self.threads:
+                torch.set_num_threads(self.threads)  # the render and capture threads need cores
+            with torch.inference_mode():
+                logits = self.model(x.contiguous(memory_format=torch.channels_last))
+        return torch.sigmoid(logits)[0]
 
     def __call__(self, frame):
         from ..types import WindowDistances
-        if torch.get_num_threads() != self.threads:
-            torch.set_num_threads(self.threads)  # the render and capture threads need cores too
-        x = to_tensor(frame.image).contiguous(memory_format=torch.channels_last)
-        with torch.inference_mode():
-            probs = torch.sigmoid(self.model(x))[0]
+        probs = self.probabilities(frame.image)
         if self.decoder == "coral":
             d = self.disc.decode_coral(probs)
         elif self.decoder == "dorn":

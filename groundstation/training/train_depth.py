@@ -211,7 +211,7 @@ def validate(model, frames: DepthFrames, disc, kind, args) -> dict:
 
 
 def _meta(args, record, history) -> dict:
-    return {"command": " ".join(sys.argv[:1] + [a for a in sys.argv[1:]]),
+    return {"command": " ".join([Path(sys.argv[0]).name] + sys.argv[1:]),
             "seed": args.seed, "data": [str(d) for d in args.data],
             "date": datetime.date.today().isoformat(), "epochs": record["epoch"],
             "val": {k: v for k, v in record.items() if isinstance(v, (int, float))},
