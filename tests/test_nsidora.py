@@ -192,3 +192,20 @@ def test_a_two_stream_checkpoint_is_not_an_nsidora_model(tmp_path):
     checkpoint.save(bad, "nsidora", NSIDORNet(15), {"model": "nsidora", "K": 9})
     with pytest.raises(checkpoint.CheckpointError, match="shape"):
         NSIDORA(bad)
+
+
+def test_eval_depth_prints_the_papers_metrics_and_a_json_line(tiny_set, tmp_path, capsys):
+    import json
+    from groundstation import cli
+    from groundstation.training.train_depth import train
+    out = tmp_path / "m.pt"
+    train(_args(tiny_set, out, epochs=1, max_steps=2))
+    png = tmp_path / "per-class.png"
+    assert cli.main(["eval", "depth", "--model", str(out), "--data", str(tiny_set),
+                     "--plot", str(png), "--json"]) == 0
+    text = capsys.readouterr().out
+    result = json.loads(text.strip().splitlines()[-1])
+    for key in ("danger_f1", "safe_f1", "decision_rmse_m", "top10_rmse_m", "fps"):
+        assert key in result
+    assert len(result["per_class_rmse_m"]) == 15 and png.stat().st_size > 1000
+    assert "danger area: accuracy" in text
