@@ -172,13 +172,19 @@ def test_training_runs_under_torchrun_with_two_processes(tiny_set, tmp_path):
     with socket.socket() as s:  # torchrun's static rendezvous needs a real port
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    proc = subprocess.run(
+    proc = subprocess.Popen(
         [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2",
          f"--master_port={port}",
          "-m", "groundstation", "train", "depth", "--data", str(tiny_set), "--out", str(out),
          "--epochs", "1", "--max-steps", "2", "--batch", "4", "--workers", "0", "--quiet"],
-        capture_output=True, text=True, timeout=300, env=env)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+        start_new_session=True)
+    try:
+        _, err = proc.communicate(timeout=300)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, 9)  # the workers too, not just torchrun
+        raise
+    assert proc.returncode == 0, err[-2000:]
     model, ck = checkpoint.load(out, expect="nsidora")
     assert ck["meta"]["epochs"] == 1
 
