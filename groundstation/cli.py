@@ -334,6 +334,13 @@ def cmd_bench(args) -> int:
 
 
 # ---------------------------------------------------------------------- parser
+def _group(sub, name: str, help: str, metavar: str):
+    """A command with sub-commands (``sim serve``, ``train depth`` …): alone, it prints help."""
+    group = sub.add_parser(name, help=help)
+    group.set_defaults(func=lambda _args: group.print_help() or 2)
+    return group.add_subparsers(dest=f"{name}_command", metavar=metavar)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="groundstation",
@@ -344,9 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--debug", action="store_true", help="show tracebacks and cflib's log")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
-    sim = sub.add_parser("sim", help="the simulated Crazyflie")
-    sim_sub = sim.add_subparsers(dest="sim_command", metavar="SIMCOMMAND")
-    sim.set_defaults(func=lambda _args: sim.print_help() or 2)
+    sim_sub = _group(sub, "sim", "the simulated Crazyflie", "SIMCOMMAND")
     serve = sim_sub.add_parser(
         "serve", help="serve simulated Crazyflies over UDP for cflib and cfclient",
         description="Serve simulated Crazyflies over UDP, one CRTP packet per datagram, as "
@@ -433,9 +438,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "(default 30 s + 3× the cruise time of the route)")
     fly.set_defaults(func=cmd_fly)
 
-    dataset = sub.add_parser("dataset", help="make training data in the simulator")
-    dataset_sub = dataset.add_subparsers(dest="dataset_command", metavar="KIND")
-    dataset.set_defaults(func=lambda _args: dataset.print_help() or 2)
+    dataset_sub = _group(sub, "dataset", "make training data in the simulator", "KIND")
     ddepth = dataset_sub.add_parser(
         "depth", help="frames with left/centre/right obstacle distances",
         description="Render frames along randomized flights (positions, headings, heights, "
@@ -450,9 +453,7 @@ def build_parser() -> argparse.ArgumentParser:
     ddepth.add_argument("--quiet", action="store_true", help="no progress bar")
     ddepth.set_defaults(func=cmd_dataset_depth)
 
-    train = sub.add_parser("train", help="train a network on recorded or rendered data")
-    train_sub = train.add_subparsers(dest="train_command", metavar="KIND")
-    train.set_defaults(func=lambda _args: train.print_help() or 2)
+    train_sub = _group(sub, "train", "train a network on recorded or rendered data", "KIND")
     tdepth = train_sub.add_parser(
         "depth", help="NSIDORA obstacle distances (or the two-stream baseline)",
         description="Train NSIDOR-Net or the two-stream baseline on a depth data set. Runs "
@@ -475,9 +476,7 @@ def build_parser() -> argparse.ArgumentParser:
     tdepth.add_argument("--quiet", action="store_true", help="no progress bar or epoch lines")
     tdepth.set_defaults(func=cmd_train_depth)
 
-    evaluate = sub.add_parser("eval", help="evaluate a trained network")
-    eval_sub = evaluate.add_subparsers(dest="eval_command", metavar="KIND")
-    evaluate.set_defaults(func=lambda _args: evaluate.print_help() or 2)
+    eval_sub = _group(sub, "eval", "evaluate a trained network", "KIND")
     edepth = eval_sub.add_parser(
         "depth", help="the NSIDORA paper's metrics on a data set",
         description="Danger/safe accuracy, precision, recall, F1; decision-area RMSE; RMSE over "
@@ -494,9 +493,7 @@ def build_parser() -> argparse.ArgumentParser:
     edepth.add_argument("--json", action="store_true", help="last line: one JSON object")
     edepth.set_defaults(func=cmd_eval_depth)
 
-    camera = sub.add_parser("camera", help="check a camera")
-    camera_sub = camera.add_subparsers(dest="camera_command", metavar="CAMERACOMMAND")
-    camera.set_defaults(func=lambda _args: camera.print_help() or 2)
+    camera_sub = _group(sub, "camera", "check a camera", "CAMERACOMMAND")
     ccheck = camera_sub.add_parser(
         "check", help="open a camera and report its frames",
         description="Open a video device (the FPV receiver is usually 0), file or URL, read "
@@ -507,9 +504,7 @@ def build_parser() -> argparse.ArgumentParser:
     ccheck.add_argument("--seconds", type=_seconds, default=3.0, help="how long to read (3 s)")
     ccheck.set_defaults(func=cmd_camera_check)
 
-    model = sub.add_parser("model", help="inspect a trained model file")
-    model_sub = model.add_subparsers(dest="model_command", metavar="MODELCOMMAND")
-    model.set_defaults(func=lambda _args: model.print_help() or 2)
+    model_sub = _group(sub, "model", "inspect a trained model file", "MODELCOMMAND")
     mcheck = model_sub.add_parser(
         "check", help="load a checkpoint and describe it",
         description="Load a checkpoint the safe way (weights only) and check it against its "

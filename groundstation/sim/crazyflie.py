@@ -235,14 +235,20 @@ class SimCrazyflie:
 
     def _emit(self, header: int, data: bytes) -> None:
         """A packet to the ground, through the radio (which may lose or delay it)."""
+        if self._through_radio("down", header, data):
+            self._to_sinks(header, data)
+
+    def _through_radio(self, way: str, header: int, data: bytes) -> bool:
+        """True when the packet goes through now; lost ones are counted, delayed ones queued
+        for ``_step`` to deliver in simulated time."""
         if not self.radio.transmit():
-            self.stats["lost_down"] += 1
-            return
+            self.stats[f"lost_{way}"] += 1
+            return False
         if self.radio.delay_s > 0:
             heapq.heappush(self._in_flight, (self.t + self.radio.delay_s, next(self._order),
-                                             "down", header, bytes(data)))
-            return
-        self._to_sinks(header, data)
+                                             way, header, bytes(data)))
+            return False
+        return True
 
     def _to_sinks(self, header: int, data: bytes) -> None:
         for sink in list(self._sinks):
@@ -579,14 +585,8 @@ class SimCrazyflie:
     def handle_packet(self, header: int, data: bytes) -> None:
         """One CRTP packet from the ground (header byte, payload), through the radio."""
         with self._lock:
-            if not self.radio.transmit():
-                self.stats["lost_up"] += 1
-                return
-            if self.radio.delay_s > 0:
-                heapq.heappush(self._in_flight, (self.t + self.radio.delay_s, next(self._order),
-                                                 "up", header, bytes(data)))
-                return
-            self._receive(header, data)
+            if self._through_radio("up", header, data):
+                self._receive(header, data)
 
     def _receive(self, header: int, data: bytes) -> None:
         port, channel = (header >> 4) & 0x0F, header & 0x03
