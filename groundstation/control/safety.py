@@ -17,8 +17,8 @@ from ..errors import (BatteryError, CameraError, ConnectError, FlightError, Geof
                       PerceptionError, UsageError)
 
 # What the drone does about a trip.
-CONTINUE, HOVER, LAND, DOWN, ESTOP, RECONNECT, FINISH = (
-    "continue", "hover", "land", "down", "estop", "reconnect", "finish")
+CONTINUE, HOVER, LAND, DOWN, ESTOP, RECONNECT = (
+    "continue", "hover", "land", "down", "estop", "reconnect")
 
 
 @dataclass(frozen=True)
@@ -118,7 +118,7 @@ class Supervisor:
 
     # the check -------------------------------------------------------------------------
     def check(self, o: Observed) -> str:
-        """CONTINUE, HOVER, or FINISH; raises :class:`Trip` for anything that ends the flight."""
+        """CONTINUE or HOVER; raises :class:`Trip` for anything that ends the flight."""
         cfg = self.cfg
         if self.interrupts >= 2:
             raise Trip(InterruptedFlight, "interrupted twice", ESTOP, 131)
