@@ -13,6 +13,7 @@ Consumers read ``source.frames`` (a :class:`~groundstation.channels.Latest` chan
 """
 from __future__ import annotations
 
+import abc
 import asyncio
 import contextlib
 import threading
@@ -45,7 +46,7 @@ class CameraHealth:
         return float("inf") if self.last_frame_t is None else now - self.last_frame_t
 
 
-class FrameSource:
+class FrameSource(abc.ABC):
     """A camera: ``await start()``, then read ``frames``; ``await close()`` at the end."""
     name = "camera"
 
@@ -61,11 +62,13 @@ class FrameSource:
         self._first_repeat_t: float | None = None
         self._dark_since: float | None = None
 
+    @abc.abstractmethod
     async def start(self) -> None:
-        raise NotImplementedError
+        """Open the source and begin publishing frames."""
 
+    @abc.abstractmethod
     async def close(self) -> None:
-        raise NotImplementedError
+        """Stop publishing and release the source."""
 
     def health(self, now: float) -> CameraHealth:
         last = self.frames.value

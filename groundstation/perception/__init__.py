@@ -3,6 +3,7 @@ people and their heading. A model here is a plain callable on a frame, run off t
 by :func:`run_obstacle_perception`."""
 from __future__ import annotations
 
+import abc
 import asyncio
 import concurrent.futures
 
@@ -11,14 +12,15 @@ from ..errors import PerceptionError
 from ..types import Frame, WindowDistances
 
 
-class ObstacleModel:
+class ObstacleModel(abc.ABC):
     """Frame → WindowDistances. ``name`` is shown in progress lines; ``threaded`` models run
     on the inference thread, the others inline (too cheap to hand over)."""
     name = "model"
     threaded = True
 
+    @abc.abstractmethod
     def __call__(self, frame: Frame) -> WindowDistances:
-        raise NotImplementedError
+        """The three window distances seen in ``frame``, stamped with its capture time."""
 
 
 class OracleDistances(ObstacleModel):

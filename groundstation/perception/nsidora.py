@@ -23,6 +23,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from . import ObstacleModel
 from .discretization import Discretization
 
 INPUT_HW = (160, 256)
@@ -186,7 +187,7 @@ def onnx_session(model: nn.Module, inputs: tuple, threads: int = 1):
     return ort.InferenceSession(buf.getvalue(), opts, providers=["CPUExecutionProvider"])
 
 
-class NSIDORA:
+class NSIDORA(ObstacleModel):
     """A trained NSIDOR-Net as the flight's obstacle model: frame → WindowDistances, batch-1,
     on the inference thread (``threaded``), penalty-decoded (rank-consistent heads count their
     probabilities). ``backend``: "onnx" (onnxruntime, the fastest here) or "torch"
