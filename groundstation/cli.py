@@ -129,6 +129,27 @@ def cmd_route(args) -> int:
     return 0
 
 
+def cmd_map_generate(args) -> int:
+    import os
+    from pathlib import Path
+
+    import yaml
+
+    from .mapgen import generate
+    from .maps import parse_map
+
+    doc = generate(args.seed, args.places)
+    m = parse_map(doc, args.out)
+    out = Path(args.out)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(yaml.safe_dump(doc, sort_keys=False, width=100, default_flow_style=None))
+    os.replace(tmp, out)
+    length = sum(c.length for c in m.corridors)
+    print(f"{out}: {m.name}, {len(m.places)} places, {len(m.corridors)} corridors "
+          f"({length:.0f} m), ceiling {m.ceiling} m, {len(m.people)} walkers")
+    return 0
+
+
 # ---------------------------------------------------------------------- fly
 def cmd_fly(args) -> int:
     from .control.safety import SafetyConfig
@@ -385,6 +406,18 @@ def build_parser() -> argparse.ArgumentParser:
                        help=f"corridor map (default {DEFAULT_MAP})")
     route.set_defaults(func=cmd_route)
 
+    map_sub = _group(sub, "map", "corridor maps", "MAPCOMMAND")
+    mgen = map_sub.add_parser(
+        "generate", help="write a random building as a map file",
+        description="A random corridor map (jittered grid of junctions, loops, the odd "
+                    "diagonal, offices along the corridors, random widths and ceiling, "
+                    "walkers): buildings for training data and for flying unseen maps.")
+    mgen.add_argument("--out", required=True, metavar="FILE", help="map file to write (.yaml)")
+    mgen.add_argument("--places", type=_positive_int, default=16,
+                      help="about how many places (default 16)")
+    mgen.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    mgen.set_defaults(func=cmd_map_generate)
+
     fly = sub.add_parser(
         "fly", help="fly to a place on the map",
         description="Plan the shortest route to PLACE, take off, follow it corridor by "
@@ -489,6 +522,9 @@ def build_parser() -> argparse.ArgumentParser:
     edepth.add_argument("--seed", type=int, default=12345)
     edepth.add_argument("--decoder", choices=["penalty", "dorn", "coral"], default=None,
                         help="ordinal decoder (default: penalty; coral for a CORAL head)")
+    edepth.add_argument("--backend", choices=["auto", "openvino", "onnx", "torch"],
+                        default="auto", help="inference runtime, as in flight (default auto: "
+                                             "the fastest installed)")
     edepth.add_argument("--plot", metavar="PNG", help="write the per-class RMSE chart here")
     edepth.add_argument("--json", action="store_true", help="last line: one JSON object")
     edepth.set_defaults(func=cmd_eval_depth)

@@ -141,3 +141,40 @@ def test_route_command(capsys):
     assert "dock -> room235, 4 legs, 20.0 m" in out and "leg 4: junction -> room235" in out
     assert main(["route", "--to", "rom235"]) == 2
     assert "did you mean 'room 235'" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- generated maps
+@pytest.mark.parametrize("seed,places", [(1, 6), (2, 16), (3, 40)])
+def test_generated_maps_are_valid_connected_and_seeded(seed, places, tmp_path):
+    import networkx as nx
+
+    from groundstation import cli
+    from groundstation.mapgen import generate, generated_map
+    from groundstation.planner import graph
+    m = generated_map(seed, places)
+    assert abs(len(m.places) - places) <= max(2, places // 5)
+    assert nx.is_connected(graph(m))
+    assert generate(seed, places) == generate(seed, places)
+    assert generate(seed, places) != generate(seed + 1, places)
+    widths = {c.width for c in m.corridors}
+    assert min(widths) >= 1.2 and 2.4 <= m.ceiling <= 3.4
+    out = tmp_path / "g.yaml"
+    assert cli.main(["map", "generate", "--seed", str(seed), "--places", str(places),
+                     "--out", str(out)]) == 0
+    assert load_map(out).places == m.places
+
+
+def test_a_generated_building_renders_and_its_walls_enclose_its_corridors():
+    from groundstation.mapgen import generated_map
+    from groundstation.sim.world import MapWorld
+    m = generated_map(7)
+    w = MapWorld(m, 7, people=[])
+    try:
+        for c in m.corridors:
+            mid = [(a + b) / 2 for a, b in zip(*c.ends)]
+            assert w.collision(mid[0], mid[1], 1.0) is None
+            left, centre, right = w.window_distances(mid[0], mid[1], 1.0, 0.0)
+            assert 0 < min(left, centre, right) < 30  # a wall somewhere in view
+        assert w.render(*m.places[0].xy, 1.0, 0.0).shape == (160, 256, 3)
+    finally:
+        w.close()

@@ -215,3 +215,38 @@ def test_eval_depth_prints_the_papers_metrics_and_a_json_line(tiny_set, tmp_path
         assert key in result
     assert len(result["per_class_rmse_m"]) == 15 and png.stat().st_size > 1000
     assert "danger area: accuracy" in text
+
+
+# ---------------------------------------------------------------------- runtimes
+@pytest.mark.parametrize("backend", ["openvino", "onnx", "torch"])
+def test_every_runtime_gives_the_torch_networks_answer_from_a_bgr_frame(backend):
+    from groundstation.perception.nsidora import FrameDistances, to_tensor
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 255, (160, 256, 3), dtype=np.uint8) for _ in range(2)]
+    net = NSIDORNet().eval()
+    with torch.no_grad():  # the reference: RGB in [0, 1], NCHW, fp32
+        want = net(to_tensor(frames[0]))[0].numpy()
+    fd = FrameDistances(net, {}, backend)
+    got = fd.raw(frames[0])
+    # bf16 convolutions (OpenVINO on CPUs with AMX) agree to about 1 %, fp32 exactly
+    tol = 0.05 * np.abs(want).max() if "bf16" in fd.backend else 1e-4
+    assert got.shape == (3, 14) and np.abs(got - want).max() <= tol
+    assert fd(frames[0]).shape == (3,)
+    two = TwoStreamNet().eval()
+    fd2 = FrameDistances(two, {"model": "two-stream"}, backend)
+    d = fd2(frames[1], frames[0])
+    assert d.shape == (3,) and np.all(np.isfinite(d))
+    small = frames[0][::2, ::2]  # any frame size is resized to the network's input
+    assert fd(np.ascontiguousarray(small)).shape == (3,)
+
+
+def test_numpy_decoders_take_batches_and_torch_tensors():
+    d = Discretization()
+    labels = np.zeros((4, 3, 14))
+    labels[1, 2, :5] = 1
+    out = d.decode_penalty(labels)
+    assert out.shape == (4, 3) and out[1, 2] == pytest.approx(d.midpoints_m()[5])
+    assert d.decode_dorn(torch.ones(14)) == pytest.approx(d.d_high)
+    with pytest.raises(ValueError, match="unknown decoder"):
+        d.decode(labels, "median")

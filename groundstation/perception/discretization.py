@@ -30,7 +30,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 STRATEGIES = ("nsid", "nud", "sid", "ud")
 
@@ -109,14 +108,14 @@ class Discretization:
         return mids
 
     # -------------------------------------------------------------- decoders
-    def decode_dorn(self, labels) -> torch.Tensor:
+    # numpy in, numpy out (torch tensors are accepted): the flight decodes one 3×(K−1) vector
+    # per frame, where a torch op costs more than the arithmetic.
+    def decode_dorn(self, labels) -> np.ndarray:
         """DORN's decoder: count the thresholds passed, take that interval's midpoint."""
-        labels = torch.as_tensor(labels, dtype=torch.float32)
-        count = labels.sum(-1).long().clamp(0, self.K - 1)
-        mids = torch.as_tensor(self.midpoints_m(), dtype=torch.float32)
-        return mids[count]
+        count = np.clip(np.asarray(labels, dtype=np.float32).sum(-1).astype(int), 0, self.K - 1)
+        return self.midpoints_m().astype(np.float32)[count]
 
-    def decode_penalty(self, labels) -> torch.Tensor:
+    def decode_penalty(self, labels) -> np.ndarray:
         """The penalty decoder of Eq. 10, in this reading: starting from the first interval's
         midpoint, each passed threshold k adds the step to the next midpoint weighted by
         ω_k; ω_0 = 1 and ω_k = min(1, ω_{k−1}·u(l^{k−1})) with u(0) = ½, u(1) = 2 — the
@@ -125,17 +124,26 @@ class Discretization:
         under which a 1 would restore its own weight and nothing would be penalised; with the
         shift by one, a consistent label vector decodes exactly as DORN's does, so comparing
         the two isolates the handling of inconsistent predictions."""
-        labels = torch.as_tensor(labels, dtype=torch.float32)
-        mids = torch.as_tensor(self.midpoints_m(), dtype=torch.float32)
+        passed = np.asarray(labels, dtype=np.float32) > 0.5
+        mids = self.midpoints_m().astype(np.float32)
         steps = mids[1:] - mids[:-1]  # K−1 steps between midpoints
-        w = torch.ones(labels.shape[:-1])
-        total = torch.full(labels.shape[:-1], float(mids[0]))
+        w = np.ones(passed.shape[:-1], np.float32)
+        total = np.full(passed.shape[:-1], mids[0], np.float32)
         for k in range(self.K - 1):
-            lk = labels[..., k]
-            total = total + steps[k] * lk * w
-            w = torch.clamp(w * torch.where(lk > 0.5, 2.0, 0.5), max=1.0)
+            lk = passed[..., k]
+            total += steps[k] * lk * w
+            w = np.minimum(w * np.where(lk, 2.0, 0.5), 1.0)
         return total
 
-    def decode_coral(self, probs) -> torch.Tensor:
+    def decode_coral(self, probs) -> np.ndarray:
         """A rank-consistent head's probabilities fall with k: count those above ½."""
-        return self.decode_dorn(torch.as_tensor(probs) > 0.5)
+        return self.decode_dorn(np.asarray(probs) > 0.5)
+
+    def decode(self, probs, decoder: str = "penalty") -> np.ndarray:
+        """Distances (m) from P(y ≥ D_k) with the named decoder: penalty, dorn or coral."""
+        probs = np.asarray(probs)
+        if decoder == "penalty":
+            return self.decode_penalty(probs > 0.5)
+        if decoder in ("dorn", "coral"):
+            return self.decode_dorn(probs > 0.5)
+        raise ValueError(f"unknown decoder {decoder!r}: penalty, dorn or coral")

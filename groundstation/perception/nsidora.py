@@ -167,65 +167,61 @@ def _register() -> None:
 _register()
 
 
-def onnx_session(model: nn.Module, inputs: tuple, threads: int = 1):
-    """An onnxruntime session of ``model`` (exported in memory), or None without onnxruntime."""
-    try:
-        import onnxruntime as ort
-    except ImportError:
-        return None
-    import io
-    import warnings
-    buf = io.BytesIO()
-    names = [f"x{i}" for i in range(len(inputs))]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        torch.onnx.export(model, inputs, buf, dynamo=False, input_names=names,
-                          output_names=["y"])
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = threads
-    opts.inter_op_num_threads = 1
-    return ort.InferenceSession(buf.getvalue(), opts, providers=["CPUExecutionProvider"])
+class FrameDistances:
+    """A trained network compiled for batch-1 frames (``perception.runtime``): a BGR frame —
+    and for the two-stream model the previous one — to the three distances (m). What the
+    flight, ``eval depth`` and ``bench perception`` share, preprocessing included."""
+
+    def __init__(self, model: nn.Module, config: dict, backend: str = "auto", threads: int = 1,
+                 decoder: str | None = None):
+        from . import runtime
+        self.kind = config.get("model", "nsidora")
+        self.disc = discretization_of(config)
+        self.decoder = decoder or ("coral" if config.get("head") == "coral" else "penalty")
+        examples = (torch.zeros(1, 3, *INPUT_HW),) * (2 if self.kind == "two-stream" else 1)
+        self._run, self.backend = runtime.compile(model, examples, backend, threads)
+
+    def raw(self, bgr: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
+        """The network's output for one frame: 3 log-distances, or 3×(K−1) logits."""
+        if bgr.shape[:2] != INPUT_HW:
+            bgr = cv2.resize(bgr, (INPUT_HW[1], INPUT_HW[0]), interpolation=cv2.INTER_AREA)
+        bgr = np.ascontiguousarray(bgr)
+        if self.kind != "two-stream":
+            return self._run(bgr)[0]
+        prev = bgr if previous is None else previous
+        if prev.shape[:2] != INPUT_HW:
+            prev = cv2.resize(prev, (INPUT_HW[1], INPUT_HW[0]), interpolation=cv2.INTER_AREA)
+        flow = np.ascontiguousarray(flow_input(prev, bgr).transpose(2, 0, 1)[None])
+        return self._run(bgr, flow)[0]
+
+    def __call__(self, bgr: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
+        out = self.raw(bgr, previous)
+        if self.kind == "two-stream":
+            return np.exp(out) - self.disc.delta
+        return self.disc.decode(1.0 / (1.0 + np.exp(-out)), self.decoder)
 
 
 class NSIDORA(ObstacleModel):
     """A trained NSIDOR-Net as the flight's obstacle model: frame → WindowDistances, batch-1,
     on the inference thread (``threaded``), penalty-decoded (rank-consistent heads count their
-    probabilities). ``backend``: "onnx" (onnxruntime, the fastest here) or "torch"
-    (channels-last, inference mode)."""
+    probabilities). ``backend``: a runtime of ``perception.runtime`` ("auto" picks the
+    fastest installed: OpenVINO, then onnxruntime, then torch)."""
     threaded = True
 
     def __init__(self, path, decoder: str | None = None, threads: int = 1,
-                 backend: str = "onnx"):
+                 backend: str = "auto"):
         from . import checkpoint
         model, ck = checkpoint.load(path, expect="nsidora")
-        self.model = model.to(memory_format=torch.channels_last)
-        self.disc = discretization_of(ck["config"])
-        self.decoder = decoder or ("coral" if ck["config"].get("head") == "coral" else "penalty")
+        self.distances = FrameDistances(model, ck["config"], backend, threads, decoder)
+        self.disc, self.decoder = self.distances.disc, self.distances.decoder
+        self.backend = self.distances.backend
         self.name = f"nsidora:{Path(str(path)).name}"
-        self.threads = threads
-        self.session = onnx_session(model, (torch.zeros(1, 3, *INPUT_HW),), threads) \
-            if backend == "onnx" else None
-        self.backend = "onnx" if self.session is not None else "torch"
 
-    def probabilities(self, bgr: np.ndarray) -> torch.Tensor:
-        x = to_tensor(bgr)
-        if self.session is not None:
-            logits = torch.from_numpy(self.session.run(None, {"x0": x.numpy()})[0])
-        else:
-            if torch.get_num_threads() != self.threads:
-                torch.set_num_threads(self.threads)  # the render and capture threads need cores
-            with torch.inference_mode():
-                logits = self.model(x.contiguous(memory_format=torch.channels_last))
-        return torch.sigmoid(logits)[0]
+    def probabilities(self, bgr: np.ndarray) -> np.ndarray:
+        """3×(K−1) probabilities P(y ≥ D_k) of the left, centre and right windows."""
+        return 1.0 / (1.0 + np.exp(-self.distances.raw(bgr)))
 
     def __call__(self, frame):
         from ..types import WindowDistances
-        probs = self.probabilities(frame.image)
-        if self.decoder == "coral":
-            d = self.disc.decode_coral(probs)
-        elif self.decoder == "dorn":
-            d = self.disc.decode_dorn(probs > 0.5)
-        else:
-            d = self.disc.decode_penalty(probs > 0.5)
-        left, centre, right = (float(v) for v in d)
+        left, centre, right = (float(v) for v in self.distances(frame.image))
         return WindowDistances(frame.t, left, centre, right, "nsidora")

@@ -7,18 +7,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
-from torch.utils.data import DataLoader
-
 from ..perception import checkpoint
-from ..perception.nsidora import discretization_of
+from ..perception.nsidora import FrameDistances, discretization_of
 from .depth_data import DepthFrames, generate
 from .depth_metrics import evaluate_predictions, plot_per_class
-from .train_depth import TorchFrames, predict
 
 
-@torch.inference_mode()
 def run(args) -> dict:
+    """Scores the network as it flies: batch-1 through the flight's runtime (``--backend``),
+    each frame with its preprocessing (and, for the two-stream model, the previous frame)."""
     model, ck = checkpoint.load(args.model)
     config = ck["config"]
     kind = config.get("model", "nsidora")
@@ -29,18 +26,19 @@ def run(args) -> dict:
         generate(tmp, [args.map], args.frames, args.seed)
         data = [tmp]
     frames = DepthFrames(data, "all")
-    decoder = args.decoder or ("coral" if config.get("head") == "coral" else "penalty")
-    model = model.to(memory_format=torch.channels_last)
-    preds, trues = [], []
-    for batch in DataLoader(TorchFrames(frames, kind == "two-stream", False, 0), batch_size=64):
-        inputs = [b.contiguous(memory_format=torch.channels_last) for b in batch[:-1]]
-        d, _ = predict(model, inputs, disc, kind, decoder)
-        preds.append(d.numpy())
-        trues.append(batch[-1].numpy())
-    result = evaluate_predictions(np.concatenate(preds), np.concatenate(trues), disc)
-    result["fps"] = batch1_fps(model, kind)
-    result.update(model=str(args.model), arch=ck["arch"], decoder=decoder if kind != "two-stream"
-                  else "regression", discretization=disc.strategy, frames=len(frames))
+    net = FrameDistances(model, config, getattr(args, "backend", "auto"), 1, args.decoder)
+    decoder = net.decoder
+    preds = np.empty((len(frames), 3), np.float32)
+    for i in range(len(frames)):
+        image = frames.image(i)
+        previous = frames.image(frames.previous(i)) if kind == "two-stream" else None
+        preds[i] = net(image, previous)
+    trues = frames.labels
+    result = evaluate_predictions(preds, trues, disc)
+    result["fps"] = batch1_fps(net)
+    result.update(model=str(args.model), arch=ck["arch"], backend=net.backend,
+                  decoder=decoder if kind != "two-stream" else "regression",
+                  discretization=disc.strategy, frames=len(frames))
     if args.plot:
         plot_per_class(result["per_class_rmse_m"], args.plot,
                        f"{Path(args.model).name}: per-class RMSE ({disc.strategy}, {decoder})")
@@ -53,23 +51,19 @@ def run(args) -> dict:
     print(f"  decision-area RMSE {result['decision_rmse_m']:.4f} m; first 10 classes "
           f"{result['top10_rmse_m']:.4f} m")
     print("  per-class RMSE (m): " + " ".join(f"{v:.3f}" for v in result["per_class_rmse_m"]))
-    print(f"  {result['fps']:.0f} frames/s batch-1 with preprocessing")
+    print(f"  {result['fps']:.0f} frames/s batch-1 with preprocessing ({net.backend}, 1 thread)")
     return result
 
 
-def batch1_fps(model, kind: str, seconds: float = 2.0) -> float:
-    """Frames per second, one frame at a time, preprocessing included (for the two-stream:
-    the optical flow too)."""
-    from ..perception.nsidora import flow_input, to_tensor
+def batch1_fps(net: FrameDistances, seconds: float = 2.0) -> float:
+    """Frames per second, one frame at a time, preprocessing and decoding included (for the
+    two-stream model the optical flow too)."""
     rng = np.random.default_rng(0)
     frames = [rng.integers(0, 255, (160, 256, 3), dtype=np.uint8) for _ in range(2)]
+    for n in range(5):
+        net(frames[n % 2], frames[(n + 1) % 2])
     n, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds or n < 10:
-        x = to_tensor(frames[n % 2]).contiguous(memory_format=torch.channels_last)
-        if kind == "two-stream":
-            f = torch.from_numpy(flow_input(frames[(n + 1) % 2], frames[n % 2])).permute(2, 0, 1)
-            model(x, f.unsqueeze(0).contiguous(memory_format=torch.channels_last))
-        else:
-            model(x)
+        net(frames[n % 2], frames[(n + 1) % 2])
         n += 1
     return n / (time.perf_counter() - t0)

@@ -79,13 +79,7 @@ def predict(model, batch, disc: Discretization, kind: str, decoder: str = "penal
         out = model(batch[0], batch[1])
         return torch.exp(out) - disc.delta, None
     probs = torch.sigmoid(model(batch[0]))
-    labels = probs > 0.5
-    if decoder == "dorn":
-        d = disc.decode_dorn(labels)
-    elif decoder == "coral":
-        d = disc.decode_coral(probs)
-    else:
-        d = disc.decode_penalty(labels)
+    d = torch.from_numpy(disc.decode(probs.numpy(), decoder))
     return d, probs
 
 
