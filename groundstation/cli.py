@@ -71,6 +71,8 @@ def cmd_sim_serve(args) -> int:
         from .sim.world import MapWorld
         m = load_map(args.map)
         worlds = [MapWorld(m, seed=args.seed + i) for i in range(args.count)]
+        for w in worlds:
+            w.drone_starts_at(*m.start.xy)
         start = (*m.start.xy, 0.0, 0.0)
     sims = [SimCrazyflie(seed=args.seed + i, flow_deck=not args.no_flow_deck,
                          multiranger=args.multiranger, battery_soc=args.battery,
@@ -286,6 +288,40 @@ def cmd_eval_depth(args) -> int:
     return 0
 
 
+def cmd_eval_missions(args) -> int:
+    from pathlib import Path
+
+    from .evaluation.missions import evaluate
+
+    if args.perception == "nsidora":
+        perception = str(Path(__file__).resolve().parent.parent / SHIPPED_MODEL)
+    else:
+        perception = args.perception
+    if perception != "oracle":
+        from .perception import checkpoint
+        checkpoint.load(perception, expect="nsidora")  # a bad file fails here, not in a worker
+    from .maps import load_map
+    for path in args.maps:
+        load_map(path)
+    print(f"{args.n} missions on {', '.join(Path(p).stem for p in args.maps)} (seed "
+          f"{args.seed}), perception: {Path(perception).name}, {args.jobs} process(es)",
+          flush=True)
+    result = evaluate(args.maps, args.n, args.seed, perception, args.jobs, args.out,
+                      progress=lambda line: print(line, flush=True))
+    causes = ", ".join(f"{k} {v}" for k, v in result["failures"].items()) or "none"
+    print(f"success {result['successes']}/{result['missions']} "
+          f"({100 * result['success_rate']:.0f} %), collisions {result['collisions']}, "
+          f"failures: {causes}")
+    if result["mean_flight_s"] is not None:
+        print(f"mean flight {result['mean_flight_s']:.1f} s, path/route "
+              f"{result['path_over_route']:.2f}, least clearance {result['min_clearance_m']:.2f} m "
+              f"(median of missions {result['median_min_clearance_m']:.2f} m), "
+              f"{result['wall_s']:.0f} s wall" + (f"; logs in {args.out}" if args.out else ""))
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
 # ---------------------------------------------------------------------- camera, model
 def cmd_camera_check(args) -> int:
     import asyncio
@@ -344,6 +380,18 @@ def cmd_bench(args) -> int:
             print(json.dumps({"perception": result} if args.what == "all" else result))
         else:
             print(perception.format_table(result))
+    if args.what in ("planner", "all"):
+        from .bench import planner
+        print("timing the planner on generated maps (about 10 s)…", file=sys.stderr, flush=True)
+        result = planner.run()
+        print(json.dumps({"planner": result} if args.what == "all" else result) if args.json
+              else planner.format_table(result))
+    if args.what in ("render", "all"):
+        from .bench import render
+        print("timing the simulated world (about 5 s)…", file=sys.stderr, flush=True)
+        result = render.run()
+        print(json.dumps({"render": result} if args.what == "all" else result) if args.json
+              else render.format_table(result))
     if args.what in ("link", "all"):
         print("measuring the link (about 30 s)…", file=sys.stderr, flush=True)
         result = link.run(seconds=args.seconds, connects=args.connects)
@@ -503,6 +551,9 @@ def build_parser() -> argparse.ArgumentParser:
     tdepth.add_argument("--lr", type=_number(1e-6, 1.0, above_low=True), default=2e-3)
     tdepth.add_argument("--seed", type=int, default=0)
     tdepth.add_argument("--workers", type=int, default=1, help="data loader processes (1)")
+    tdepth.add_argument("--bf16", action="store_true",
+                        help="bfloat16 autocast (weights stay fp32): ~25 %% faster on CPUs "
+                             "with AMX or AVX-512 BF16")
     tdepth.add_argument("--max-steps", type=int, default=0,
                         help="stop each epoch after this many steps (smoke tests)")
     tdepth.add_argument("--resume", action="store_true", help="continue from --out.state")
@@ -529,6 +580,28 @@ def build_parser() -> argparse.ArgumentParser:
     edepth.add_argument("--json", action="store_true", help="last line: one JSON object")
     edepth.set_defaults(func=cmd_eval_depth)
 
+    emissions = eval_sub.add_parser(
+        "missions", help="fly N random missions closed-loop in the simulator",
+        description="Random start and goal places, random boxes in the corridors (a gap "
+                    "always left), walkers, building looks; each flown by the code of `fly "
+                    "--dry-run` (cflib and all) on the simulated clock. A mission succeeds "
+                    "when the drone lands within 0.5 m of the goal, without a collision, "
+                    "inside the time limit (30 s + 5 s per metre of route).")
+    emissions.add_argument("--maps", nargs="+", metavar="FILE",
+                           default=["maps/lab.yaml", "maps/ring.yaml", "maps/office.yaml"],
+                           help="maps, taken in turn (default: the shipped lab, ring, office)")
+    emissions.add_argument("--n", type=_positive_int, default=100, help="missions (100)")
+    emissions.add_argument("--seed", type=int, default=0, help="seed (0)")
+    emissions.add_argument("--perception", default="nsidora", metavar="oracle|nsidora|FILE",
+                           help="obstacle distances: the shipped NSIDORA model (default), a "
+                                "checkpoint, or the simulator's exact ones")
+    emissions.add_argument("--jobs", type=_positive_int, default=2,
+                           help="missions flown at once, one process each (default 2)")
+    emissions.add_argument("--out", metavar="DIR",
+                           help="write missions.jsonl, a log per mission, a PNG per failure")
+    emissions.add_argument("--json", action="store_true", help="last line: one JSON object")
+    emissions.set_defaults(func=cmd_eval_missions)
+
     camera_sub = _group(sub, "camera", "check a camera", "CAMERACOMMAND")
     ccheck = camera_sub.add_parser(
         "check", help="open a camera and report its frames",
@@ -550,7 +623,8 @@ def build_parser() -> argparse.ArgumentParser:
     mcheck.set_defaults(func=cmd_model_check)
 
     bench = sub.add_parser("bench", help="measure speed and timing, print the figures")
-    bench.add_argument("what", nargs="?", default="all", choices=["link", "perception", "all"],
+    bench.add_argument("what", nargs="?", default="all",
+                       choices=["link", "perception", "planner", "render", "all"],
                        help="which benchmark (default all)")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--seconds", type=_seconds, default=10.0,

@@ -14,7 +14,7 @@ import math
 import networkx as nx
 import numpy as np
 
-from .maps import CorridorMap, parse_map
+from .maps import Corridor, CorridorMap, Place, Room, parse_map
 
 
 def generate(seed: int, places: int = 16, name: str | None = None) -> dict:
@@ -47,7 +47,7 @@ def generate(seed: int, places: int = 16, name: str | None = None) -> dict:
     keep.add_edges_from(diagonals)
 
     def jid(n):
-        return f"j{n[0]}_{n[1]}"
+        return f"r{n[0]}c{n[1]}"  # row, column: unique after normalize()
 
     doc_places = [{"id": jid(n), "xy": list(pos[n])} for n in sorted(keep.nodes)]
     corridors, rooms, offices = [], [], 0
@@ -93,5 +93,17 @@ def _plain(value):
     return value.item() if isinstance(value, np.generic) else value
 
 
-def generated_map(seed: int, places: int = 16) -> CorridorMap:
-    return parse_map(generate(seed, places), f"<generated map, seed {seed}>")
+def generated_map(seed: int, places: int = 16, validate: bool = True) -> CorridorMap:
+    """The generated building as a map. ``validate=False`` skips the parser's checks (every
+    place inside free space is quadratic in the size) for the planner benchmark's 10,000
+    places; the generator's maps pass them (tested)."""
+    doc = generate(seed, places)
+    if validate:
+        return parse_map(doc, f"<generated map, seed {seed}>")
+    ps = [Place(p["id"], tuple(p["xy"]), tuple(p.get("aliases", ()))) for p in doc["places"]]
+    xy = {p.id: p.xy for p in ps}
+    corridors = [Corridor(a, b, c["width"], (xy[a], xy[b])) for c in doc["corridors"]
+                 for a, b in [c["between"]]]
+    rooms = [Room(r["around"], xy[r["around"]], tuple(r["size"])) for r in doc["rooms"]]
+    return CorridorMap(doc["name"], doc["cruise_height"], doc["ceiling"], ps, corridors, rooms,
+                       source=f"<generated map, seed {seed}>")

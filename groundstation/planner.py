@@ -1,7 +1,15 @@
-"""Routes over a corridor map: Dijkstra on the graph of places, corridors weighted by their
-Euclidean length (networkx), as the indoor assistant of the thesis plans "fly to room 235"."""
+"""Routes over a corridor map: shortest paths on the graph of places, corridors weighted by
+their Euclidean length (networkx), as the indoor assistant of the thesis plans "fly to room
+235".
+
+The search is Dijkstra's, guided: networkx's A* with the straight-line distance to the goal
+as heuristic. Corridors are straight, so a corridor is never shorter than the straight line
+between its ends: the heuristic is consistent and A* is Dijkstra on reduced costs — the same
+shortest routes (tested against ``nx.dijkstra_path``), found after settling fewer places (on
+10,000 places about 4× faster; ``groundstation bench planner``)."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import networkx as nx
@@ -37,7 +45,7 @@ class Route:
 
 def graph(m: CorridorMap) -> nx.Graph:
     g = nx.Graph()
-    g.add_nodes_from(p.id for p in m.places)
+    g.add_nodes_from((p.id, {"place": p}) for p in m.places)
     for c in m.corridors:
         # Two corridors between the same places: the shorter one wins.
         if not g.has_edge(c.a, c.b) or g[c.a][c.b]["weight"] > c.length:
@@ -52,14 +60,18 @@ def plan(m: CorridorMap, goal: str, start: str | None = None, g: nx.Graph | None
     g = g if g is not None else graph(m)
     if a.id == b.id:
         return Route(())
+    nodes = g.nodes
+
+    def straight_line(u, v):
+        (x0, y0), (x1, y1) = nodes[u]["place"].xy, nodes[v]["place"].xy
+        return math.hypot(x1 - x0, y1 - y0)
     try:
-        ids = nx.dijkstra_path(g, a.id, b.id, weight="weight")
+        ids = nx.astar_path(g, a.id, b.id, heuristic=straight_line, weight="weight")
     except nx.NetworkXNoPath:
         raise NoRouteError(f"{m.source}: no corridor connects {a.id!r} to {b.id!r}; "
                            f"add a corridor between them to the map") from None
-    by_id = {p.id: p for p in m.places}
-    return Route(tuple(Leg(by_id[u], by_id[v], g[u][v]["weight"], g[u][v]["width"])
-                       for u, v in zip(ids, ids[1:])))
+    return Route(tuple(Leg(nodes[u]["place"], nodes[v]["place"], g[u][v]["weight"],
+                           g[u][v]["width"]) for u, v in zip(ids, ids[1:])))
 
 
 def tour(m: CorridorMap, start: str | None = None, g: nx.Graph | None = None) -> Route:

@@ -178,3 +178,19 @@ def test_a_generated_building_renders_and_its_walls_enclose_its_corridors():
         assert w.render(*m.places[0].xy, 1.0, 0.0).shape == (160, 256, 3)
     finally:
         w.close()
+
+
+def test_guided_search_finds_dijkstras_shortest_routes():
+    import networkx as nx
+    import numpy as np
+
+    from groundstation.mapgen import generated_map
+    from groundstation.planner import graph
+    for seed in range(4):
+        m = generated_map(seed, 60)
+        g = graph(m)
+        rng = np.random.default_rng(seed)
+        for _ in range(10):
+            a, b = (m.places[i].id for i in rng.choice(len(m.places), 2, replace=False))
+            want = nx.dijkstra_path_length(g, a, b, weight="weight")
+            assert plan(m, b, a, g).length == pytest.approx(want, rel=1e-12)

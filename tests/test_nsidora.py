@@ -140,7 +140,7 @@ def test_labels_are_the_world_geometry_at_each_frame(tiny_set):
 
 def _args(data, out, **kw):
     base = dict(data=[str(data)], out=str(out), discretization="nsid", head="ordinal",
-                model="nsidora", epochs=1, batch=8, lr=2e-3, seed=0, workers=0,
+                model="nsidora", epochs=1, batch=8, lr=2e-3, seed=0, workers=0, bf16=False,
                 max_steps=0, resume=False, quiet=True)
     base.update(kw)
     return SimpleNamespace(**base)

@@ -38,6 +38,7 @@ class DryRunResult:
     crashed: bool
     crash_reason: str
     trajectory: list[tuple[float, float, float]] = field(default_factory=list)  # t, x, y (true)
+    clearance_m: float = math.inf  # least distance from the drone's centre to anything, airborne
     events: list[tuple[float, str]] = field(default_factory=list)
     sim_time_s: float = 0.0
     wall_s: float = 0.0
@@ -59,6 +60,7 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
     start, first = route.legs[0].start, route.legs[0].end
     heading = math.degrees(math.atan2(first.xy[1] - start.xy[1], first.xy[0] - start.xy[0]))
     world = MapWorld(m, seed, obstacles=obstacles, people=people, camera=camera)
+    world.drone_starts_at(start.xy[0], start.xy[1])
     sim = SimCrazyflie(seed, start=(start.xy[0], start.xy[1], 0.0, heading), world=world,
                        name=f"dry-run-{seed}")
     uri = register(sim, f"dry-run-{seed}")
@@ -70,6 +72,7 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
     injector = Injector(faults, sim, cam, model if isinstance(model, NanModel) else None,
                         progress)
     trajectory: list[tuple[float, float, float]] = []
+    clearance = [math.inf]
 
     async def flight():
         loop = asyncio.get_running_loop()
@@ -77,6 +80,9 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
         async def record():
             while True:
                 trajectory.append((round(loop.time(), 3), sim.body.x, sim.body.y))
+                if sim.body.z > 0.2:
+                    clearance[0] = min(clearance[0],
+                                       world.clearance(sim.body.x, sim.body.y, sim.body.z))
                 await asyncio.sleep(0.1)
 
         recorder = asyncio.create_task(record())
@@ -104,4 +110,5 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
     goal = route.legs[-1].end
     miss = math.dist((sim.body.x, sim.body.y), goal.xy)
     return DryRunResult(report, error, miss, sim.crashed, sim.crash_reason, trajectory,
-                        list(sim.events), sim.t, time.monotonic() - wall0, sim.truth())
+                        clearance[0], list(sim.events), sim.t, time.monotonic() - wall0,
+                        sim.truth())

@@ -307,7 +307,7 @@ class MapWorld:
     # -------------------------------------------------------------- the World protocol
     def advance_to(self, t: float) -> None:
         """Move the people on to time ``t``. People treat the drone as people do: one that
-        hovers ahead of them makes them step aside (off their path, away from it, as far as
+        hovers (or sits on the floor) ahead of them makes them step aside (off their path, away from it, as far as
         the corridor allows) and wait while it is right in front. Without a drone (datasets)
         they simply walk."""
         with self._lock:
@@ -346,9 +346,23 @@ class MapWorld:
                 for name, angle in w.joint_angles(phase).items():
                     d.qpos[joints[name]] = angle
 
+    def drone_starts_at(self, x: float, y: float, z: float = 0.0, clear_m: float = 2.0) -> None:
+        """The drone is here from the start: people yield to it from the first instant, and
+        any walker who would begin within ``clear_m`` of it begins further along their walk
+        (nobody can step aside from a drone that appears at their feet)."""
+        with self._lock:
+            self.drone_xyz = (x, y, z)
+            for w in self.walkers:
+                for _ in range(400):
+                    px, py, _, _ = w.at(w.travelled)
+                    if math.dist((px, py), (x, y)) >= clear_m:
+                        break
+                    w.travelled += 0.1
+
     def _drone_relative(self, x: float, y: float, heading: float) -> tuple[float, float]:
-        """The drone's position in a walker's frame: (ahead, to the left); far away if none."""
-        if self.drone_xyz is None or self.drone_xyz[2] < 0.05:
+        """The drone's position in a walker's frame: (ahead, to the left); far away if none.
+        A drone on the floor counts too: people step round it, not on it."""
+        if self.drone_xyz is None:
             return math.inf, math.inf
         dx, dy = self.drone_xyz[0] - x, self.drone_xyz[1] - y
         return (dx * math.cos(heading) + dy * math.sin(heading),
@@ -418,6 +432,13 @@ class MapWorld:
             self._place_drone(x, y, z, yaw)
             d = self._cast(x, y, z, yaw + np.array([0, math.pi, math.pi / 2, -math.pi / 2]), up=True)
         return dict(zip(("front", "back", "left", "right", "up"), map(float, d)))
+
+    def clearance(self, x: float, y: float, z: float, rays: int = 36) -> float:
+        """Distance from the drone's centre to the nearest wall, door, obstacle or person,
+        along ``rays`` horizontal rays (every 10° by default), metres."""
+        with self._lock:
+            self._place_drone(x, y, z)
+            return float(self._cast(x, y, z, np.linspace(0, 2 * math.pi, rays, endpoint=False)).min())
 
     def window_distances(self, x: float, y: float, z: float, yaw_deg: float) -> tuple[float, float, float]:
         """The three labels of NSIDORA: nearest surface along horizontal rays at the camera's

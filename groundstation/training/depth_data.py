@@ -50,23 +50,41 @@ class Row:
     right: float
 
 
-def random_obstacles(m: CorridorMap, rng: np.random.Generator, n: int) -> list[Obstacle]:
-    """Boxes in the corridors, leaving at least a 0.7 m gap beside them."""
+def random_obstacles(m: CorridorMap, rng: np.random.Generator, n: int, corridors=None,
+                     keep_clear: tuple = (), clear_m: float = 1.2,
+                     gap_m: float = 0.7) -> list[Obstacle]:
+    """Boxes in the corridors (``corridors``: a subset; axis-aligned ones only, as boxes are),
+    each leaving a gap of at least ``gap_m`` on one side, none within ``clear_m`` of a point
+    of ``keep_clear`` (where the drone takes off, turns and lands) or within 0.8 m of
+    another box."""
+    straight = [c for c in (corridors or m.corridors)
+                if min(abs(c.ends[0][0] - c.ends[1][0]), abs(c.ends[0][1] - c.ends[1][1])) < 0.05
+                and c.width - gap_m >= 0.3]
     out = []
-    for _ in range(n * 5):
+    for _ in range(n * 10 if straight else 0):
         if len(out) >= n:
             break
-        c = m.corridors[int(rng.integers(len(m.corridors)))]
+        c = straight[int(rng.integers(len(straight)))]
         (x0, y0), (x1, y1) = c.ends
-        u = rng.uniform(0.15, 0.85)
-        cx, cy = x0 + u * (x1 - x0), y0 + u * (y1 - y0)
-        w = rng.uniform(0.25, min(0.9, c.width - 0.8))
-        h = rng.uniform(0.25, 0.9)
-        off = rng.uniform(-(c.width - w) / 2, (c.width - w) / 2) * 0.9
         length = math.dist(c.ends[0], c.ends[1])
-        nx, ny = -(y1 - y0) / length, (x1 - x0) / length
-        cx, cy = cx + nx * off, cy + ny * off
-        out.append(Obstacle((cx - w / 2, cy - h / 2), (cx + w / 2, cy + h / 2),
+        across = float(rng.uniform(0.25, min(0.9, c.width - gap_m - 0.05)))
+        along = float(rng.uniform(0.25, 0.9))
+        if length < along + 0.5:
+            continue
+        u = rng.uniform((along / 2 + 0.25) / length, 1 - (along / 2 + 0.25) / length)
+        # the box's near side this far from one wall; the far gap is then at least gap_m
+        side = float(rng.uniform(0.0, c.width - across - gap_m))
+        off = (-c.width / 2 + side + across / 2) * (1 if rng.random() < 0.5 else -1)
+        ux, uy = (x1 - x0) / length, (y1 - y0) / length
+        cx, cy = x0 + u * (x1 - x0) - uy * off, y0 + u * (y1 - y0) + ux * off
+        hx, hy = (along / 2, across / 2) if abs(ux) > abs(uy) else (across / 2, along / 2)
+        if any(math.dist((cx, cy), q) < clear_m + max(hx, hy) for q in keep_clear):
+            continue
+        if any(abs(cx - (b.min[0] + b.max[0]) / 2) < hx + (b.max[0] - b.min[0]) / 2 + 0.8 and
+               abs(cy - (b.min[1] + b.max[1]) / 2) < hy + (b.max[1] - b.min[1]) / 2 + 0.8
+               for b in [*out, *m.obstacles]):
+            continue  # two boxes side by side could close the gap
+        out.append(Obstacle((cx - hx, cy - hy), (cx + hx, cy + hy),
                             float(rng.uniform(0.5, 2.0))))
     return out
 

@@ -96,6 +96,7 @@ def train(args) -> dict:
                                  "d_high": disc.d_high, "D0": disc.D0, "DK": disc.DK}}
     model = TwoStreamNet() if kind == "two-stream" else NSIDORNet(disc.K, args.head)
     model = model.to(memory_format=torch.channels_last)
+    device = "cpu"  # autocast's device type; the model stays on the CPU here
     train_set = DepthFrames(args.data, "train")
     val_set = DepthFrames(args.data, "val")
     if len(train_set) == 0 or len(val_set) == 0:
@@ -140,14 +141,15 @@ def train(args) -> dict:
                        file=sys.stderr)
         for step, batch in enumerate(loader):
             y = batch[-1]
-            if kind == "two-stream":
-                out_ = net(batch[0].contiguous(memory_format=torch.channels_last),
-                           batch[1].contiguous(memory_format=torch.channels_last))
-                loss = torch.nn.functional.smooth_l1_loss(
-                    out_, torch.log(y.clamp(disc.D0, disc.DK) + disc.delta))
-            else:
-                logits = net(batch[0].contiguous(memory_format=torch.channels_last))
-                loss = ordinal_loss(logits, torch.from_numpy(disc.targets(y.numpy())))
+            with torch.autocast(device, dtype=torch.bfloat16, enabled=args.bf16):
+                if kind == "two-stream":
+                    out_ = net(batch[0].contiguous(memory_format=torch.channels_last),
+                               batch[1].contiguous(memory_format=torch.channels_last)).float()
+                    loss = torch.nn.functional.smooth_l1_loss(
+                        out_, torch.log(y.clamp(disc.D0, disc.DK) + disc.delta))
+                else:
+                    logits = net(batch[0].contiguous(memory_format=torch.channels_last)).float()
+                    loss = ordinal_loss(logits, torch.from_numpy(disc.targets(y.numpy())))
             for group in opt.param_groups:
                 group["lr"] = lr_at(epoch * per_epoch + step)
             opt.zero_grad(set_to_none=True)

@@ -1,0 +1,1 @@
+"""Closed-loop evaluations of the whole stack in the simulator."""

@@ -1,0 +1,265 @@
+"""``groundstation eval missions``: N random missions flown closed-loop by the code of
+``groundstation fly --dry-run`` — rendered frame, obstacle network, controller, cflib,
+simulated Crazyflie — on the simulated clock.
+
+Mission i (seeded by ``[seed, i]``): a map (round robin over ``maps``), a random start and
+goal place, 0–3 random boxes in the route's corridors, each leaving a gap of at least 0.9 m
+(none within 1.2 m of a place of the route: take-off, corners, landing), 0–2 extra walkers on the route's corridors, a random building
+look (textures, lights). It succeeds when the drone lands within 0.5 m of the goal (true
+position), without a collision, inside the time limit ``mission.time_limit`` (30 s + 5 s per
+metre of route at 0.6 m/s).
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import json
+import math
+import multiprocessing
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+SUCCESS_RADIUS_M = 0.5
+MAX_ROUTE_M = 60.0  # one battery
+GAP_M = 0.9  # the least free width beside a random box
+
+
+@dataclass
+class Mission:
+    index: int
+    map: str
+    start: str
+    goal: str
+    route_m: float
+    world_seed: int
+    obstacles: list = field(default_factory=list)  # [[x0, y0, x1, y1, height], …]
+    people: list = field(default_factory=list)  # [[[x, y], [x, y]], speed]
+    limit_s: float = 0.0
+
+
+@dataclass
+class Outcome:
+    mission: Mission
+    success: bool
+    cause: str  # "" on success
+    collision: bool
+    flight_s: float
+    path_m: float  # true path flown
+    miss_m: float
+    clearance_m: float
+    sim_s: float
+    wall_s: float
+    trajectory: list = field(default_factory=list)
+    log: list = field(default_factory=list)
+
+
+def make_missions(maps: list[str], n: int, seed: int, min_route_m: float = 3.0,
+                  max_route_m: float = MAX_ROUTE_M) -> list[Mission]:
+    from ..control.flight import FlightConfig
+    from ..maps import load_map
+    from ..mission import time_limit
+    from ..planner import graph, plan
+    from ..training.depth_data import random_obstacles
+
+    loaded = [(p, load_map(p)) for p in maps]
+    graphs = [graph(m) for _, m in loaded]
+    out = []
+    for i in range(n):
+        rng = np.random.default_rng([seed, i])
+        path, m = loaded[i % len(loaded)]
+        for _ in range(100):
+            a, b = rng.choice(len(m.places), 2, replace=False)
+            route = plan(m, m.places[b].id, m.places[a].id, graphs[i % len(loaded)])
+            if min_route_m <= route.length <= max_route_m:
+                break
+        on_route = [c for c in m.corridors if {c.a, c.b} <= {p.id for p in route.places}]
+        boxes = random_obstacles(m, rng, int(rng.integers(0, 4)), on_route,
+                                 keep_clear=[p.xy for p in route.places], gap_m=GAP_M)
+        people = [[[list(c.ends[0]), list(c.ends[1])], float(rng.uniform(0.6, 1.4))]
+                  for c in (on_route[int(rng.integers(len(on_route)))]
+                            for _ in range(int(rng.integers(0, 3))))]
+        out.append(Mission(i, path, route.places[0].id, route.places[-1].id,
+                           round(route.length, 2), int(rng.integers(1 << 30)),
+                           [[*o.min, *o.max, o.height] for o in boxes], people,
+                           round(time_limit(route, FlightConfig().cruise), 1)))
+    return out
+
+
+# ---------------------------------------------------------------------- flying one
+_MODEL = None
+
+
+def _init_worker(perception: str) -> None:
+    global _MODEL
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    _MODEL = _load_model(perception)
+
+
+def _load_model(perception: str):
+    if perception == "oracle":
+        return None
+    from ..perception.nsidora import NSIDORA
+    return NSIDORA(perception)
+
+
+def fly(mission: Mission, model=None) -> Outcome:
+    from ..errors import MissionTimeoutError
+    from ..maps import Obstacle, load_map
+    from ..planner import plan
+    from ..sim.dryrun import dry_run
+
+    m = load_map(mission.map)
+    route = plan(m, mission.goal, mission.start)
+    log: list[str] = []
+    r = dry_run(m, route, seed=mission.world_seed, model=model if model is not None else _MODEL,
+                obstacles=[Obstacle((o[0], o[1]), (o[2], o[3]), o[4]) for o in mission.obstacles],
+                people=[(tuple(map(tuple, p)), s) for p, s in mission.people] +
+                [(q.path, q.speed) for q in m.people],
+                progress=log.append, limit_s=mission.limit_s)
+    path = sum(math.dist(a[1:], b[1:]) for a, b in zip(r.trajectory, r.trajectory[1:]))
+    if r.crashed:
+        cause = f"collision: {r.crash_reason}"
+    elif isinstance(r.error, MissionTimeoutError):
+        cause = "timeout"
+    elif r.error is not None:
+        cause = f"{type(r.error).__name__}: {r.error}"
+    elif r.truth_miss_m > SUCCESS_RADIUS_M:
+        cause = f"landed {r.truth_miss_m:.2f} m from the goal"
+    else:
+        cause = ""
+    flight = r.report.flight_s if r.report else r.sim_time_s
+    return Outcome(mission, cause == "", cause, r.crashed, round(flight, 2), round(path, 2),
+                   round(r.truth_miss_m, 3), round(r.clearance_m, 3), round(r.sim_time_s, 2),
+                   round(r.wall_s, 2), [list(p) for p in r.trajectory], log)
+
+
+def _fly_in_worker(mission: Mission) -> Outcome:
+    return fly(mission)
+
+
+def run(missions: list[Mission], perception: str, jobs: int = 1, on_done=None) -> list[Outcome]:
+    """Fly every mission (``jobs`` processes); ``on_done(outcome)`` as each ends."""
+    outcomes = []
+    if jobs <= 1:
+        _init_worker(perception)
+        for mission in missions:
+            outcomes.append(fly(mission))
+            on_done and on_done(outcomes[-1])
+        return outcomes
+    ctx = multiprocessing.get_context("spawn")  # MuJoCo's GL contexts and torch want fresh ones
+    with concurrent.futures.ProcessPoolExecutor(jobs, ctx, _init_worker, (perception,)) as pool:
+        for outcome in pool.map(_fly_in_worker, missions):
+            outcomes.append(outcome)
+            on_done and on_done(outcome)
+    return outcomes
+
+
+# ---------------------------------------------------------------------- the report
+def summary(outcomes: list[Outcome], wall_s: float) -> dict:
+    n = len(outcomes)
+    ok = [o for o in outcomes if o.success]
+    causes: dict[str, int] = {}
+    for o in outcomes:
+        if not o.success:
+            key = o.cause.split(":")[0] if not o.cause.startswith("landed") else "missed the goal"
+            causes[key] = causes.get(key, 0) + 1
+    ratio = [o.path_m / o.mission.route_m for o in ok if o.mission.route_m > 0]
+    clear = [o.clearance_m for o in outcomes if math.isfinite(o.clearance_m)]
+    per_map: dict[str, list[int]] = {}
+    for o in outcomes:
+        per_map.setdefault(Path(o.mission.map).stem, []).append(int(o.success))
+    return {"missions": n, "success_rate": len(ok) / n if n else 0.0,
+            "successes": len(ok), "collisions": sum(o.collision for o in outcomes),
+            "failures": causes,
+            "mean_flight_s": float(np.mean([o.flight_s for o in ok])) if ok else None,
+            "path_over_route": float(np.mean(ratio)) if ratio else None,
+            "min_clearance_m": min(clear) if clear else None,
+            "median_min_clearance_m": float(np.median(clear)) if clear else None,
+            "per_map_success": {k: sum(v) / len(v) for k, v in per_map.items()},
+            "wall_s": round(wall_s, 1)}
+
+
+def write_logs(out: Path, outcomes: list[Outcome]) -> None:
+    """missions.jsonl (one line per mission), mission-NNN.log (its progress lines), and a
+    PNG of each failed mission's trajectory on its map."""
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / "missions.jsonl.tmp"
+    with tmp.open("w") as fh:
+        for o in outcomes:
+            row = asdict(o)
+            row.pop("log")
+            fh.write(json.dumps(row) + "\n")
+    os.replace(tmp, out / "missions.jsonl")
+    for o in outcomes:
+        (out / f"mission-{o.mission.index:03d}.log").write_text("\n".join(o.log) + "\n")
+        if not o.success:
+            plot(o, out / f"mission-{o.mission.index:03d}.png")
+
+
+def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
+    """The map (free space light, boxes dark), the planned route, the true trajectory, the
+    start (green), goal (red) and end (blue), drawn with OpenCV."""
+    import cv2
+
+    from ..maps import load_map
+    from ..planner import plan
+
+    m = load_map(o.mission.map)
+    x0, y0, x1, y1 = m.bounds()
+    w, h = int((x1 - x0) * scale) + 40, int((y1 - y0) * scale) + 70
+    img = np.full((h, w, 3), 70, np.uint8)
+
+    def px(x, y):
+        return int(20 + (x - x0) * scale), int(h - 20 - (y - y0) * scale)
+
+    for c in m.corridors:
+        (ax, ay), (bx, by) = c.ends
+        length = max(math.dist(c.ends[0], c.ends[1]), 1e-9)
+        ux, uy = (bx - ax) / length, (by - ay) / length
+        nx, ny, hw = -uy, ux, c.width / 2
+        pts = [(ax - ux * hw + nx * hw, ay - uy * hw + ny * hw), (bx + ux * hw + nx * hw, by + uy * hw + ny * hw),
+               (bx + ux * hw - nx * hw, by + uy * hw - ny * hw), (ax - ux * hw - nx * hw, ay - uy * hw - ny * hw)]
+        cv2.fillPoly(img, [np.array([px(*p) for p in pts], np.int32)], (235, 235, 235))
+    for r in m.rooms:
+        cx, cy, sx, sy = *r.center, *r.size
+        cv2.rectangle(img, px(cx - sx / 2, cy - sy / 2), px(cx + sx / 2, cy + sy / 2), (235, 235, 235), -1)
+    for ob in [*([o_[0], o_[1], o_[2], o_[3]] for o_ in o.mission.obstacles),
+               *([b.min[0], b.min[1], b.max[0], b.max[1]] for b in m.obstacles)]:
+        cv2.rectangle(img, px(ob[0], ob[1]), px(ob[2], ob[3]), (60, 60, 160), -1)
+    route = plan(m, o.mission.goal, o.mission.start)
+    cv2.polylines(img, [np.array([px(*p.xy) for p in route.places], np.int32)], False,
+                  (200, 170, 120), 1)
+    if len(o.trajectory) > 1:
+        cv2.polylines(img, [np.array([px(t[1], t[2]) for t in o.trajectory], np.int32)], False,
+                      (200, 80, 0), 2)
+        cv2.circle(img, px(*o.trajectory[-1][1:]), 5, (255, 0, 0), -1)
+    cv2.circle(img, px(*route.places[0].xy), 5, (0, 160, 0), -1)
+    cv2.circle(img, px(*route.places[-1].xy), 5, (0, 0, 220), -1)
+    cv2.putText(img, f"mission {o.mission.index}: {o.mission.start} -> {o.mission.goal}: "
+                     f"{o.cause}"[:110], (10, h - 45 if h > 90 else 15),
+                cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1)
+    cv2.imwrite(str(path), img)
+
+
+def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
+             out: Path | None = None, progress=print, **route_limits) -> dict:
+    missions = make_missions(maps, n, seed, **route_limits)
+    t0 = time.monotonic()
+    done = [0]
+
+    def report(o: Outcome):
+        done[0] += 1
+        what = "ok" if o.success else o.cause
+        progress(f"[{done[0]:3d}/{n}] {Path(o.mission.map).stem}: {o.mission.start} → "
+                 f"{o.mission.goal} ({o.mission.route_m:.0f} m, {len(o.mission.obstacles)} "
+                 f"boxes, {len(o.mission.people)} walkers): {what}; {o.flight_s:.0f} s, "
+                 f"{o.miss_m:.2f} m off, clearance {o.clearance_m:.2f} m, {o.wall_s:.0f} s wall")
+    outcomes = run(missions, perception, jobs, report)
+    result = summary(outcomes, time.monotonic() - t0)
+    if out is not None:
+        write_logs(Path(out), outcomes)
+        (Path(out) / "summary.json").write_text(json.dumps(result, indent=1))
+    return result

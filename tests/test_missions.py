@@ -1,0 +1,59 @@
+"""The mission evaluator: random missions flown end to end, and its report."""
+import json
+
+from groundstation.evaluation.missions import (Mission, Outcome, evaluate, make_missions,
+                                               plot, summary)
+from groundstation.maps import load_map
+from groundstation.planner import plan
+
+MAPS = ["maps/lab.yaml", "maps/ring.yaml", "maps/office.yaml"]
+
+
+def test_missions_are_seeded_and_leave_a_gap_beside_every_box():
+    a, b = make_missions(MAPS, 12, 5), make_missions(MAPS, 12, 5)
+    assert a == b and a != make_missions(MAPS, 12, 6)
+    assert [m.map for m in a[:3]] == MAPS  # the maps in turn
+    for mission in a:
+        m = load_map(mission.map)
+        route = plan(m, mission.goal, mission.start)
+        assert 3.0 <= route.length <= 60.0 and mission.limit_s > route.length / 0.6
+        for x0, y0, x1, y1, _ in mission.obstacles:
+            cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+            assert m.is_free(cx, cy)
+            assert all(((cx - p.xy[0]) ** 2 + (cy - p.xy[1]) ** 2) ** 0.5 > 1.2
+                       for p in route.places)
+            # free space 0.9 m wide beside the box, on one side or the other
+            horizontal = any(c.contains(cx, cy) and abs(c.ends[0][1] - c.ends[1][1]) < 0.05
+                             for c in m.corridors)
+            if horizontal:
+                beside = [(cx, y) for y in (y1 + 0.45, y0 - 0.45)]
+            else:
+                beside = [(x, cy) for x in (x1 + 0.45, x0 - 0.45)]
+            assert any(m.is_free(x, y, margin=0.44) for x, y in beside)
+
+
+def test_two_short_missions_fly_end_to_end(tmp_path):
+    lines = []
+    result = evaluate(["maps/lab.yaml"], 2, 3, "oracle", jobs=1, out=tmp_path,
+                      progress=lines.append, max_route_m=7.0)
+    assert result["missions"] == 2 and len(lines) == 2
+    assert result["success_rate"] == 1.0 and result["collisions"] == 0, lines
+    assert 0.9 < result["path_over_route"] < 1.5 and result["min_clearance_m"] > 0.1
+    rows = [json.loads(line) for line in (tmp_path / "missions.jsonl").read_text().splitlines()]
+    assert [r["success"] for r in rows] == [True, True] and len(rows[0]["trajectory"]) > 20
+    assert "leg 1/" in (tmp_path / "mission-000.log").read_text()
+
+
+def test_failures_are_counted_by_cause_and_drawn(tmp_path):
+    m = Mission(0, "maps/lab.yaml", "dock", "room235", 20.0, 1, [[6.2, -0.9, 6.8, -0.3, 1]])
+
+    def outcome(ok, cause, collision=False):
+        return Outcome(m, ok, cause, collision, 40.0, 21.0, 0.1, 0.3, 41.0, 9.0,
+                       [[0, 0, 0], [1, 3, 0.1], [2, 6, 0.5]], [])
+    s = summary([outcome(True, ""), outcome(False, "collision: hit a wall", True),
+                 outcome(False, "timeout"), outcome(False, "landed 0.70 m from the goal")], 1.0)
+    assert s["success_rate"] == 0.25 and s["collisions"] == 1
+    assert s["failures"] == {"collision": 1, "timeout": 1, "missed the goal": 1}
+    assert s["path_over_route"] == 21.0 / 20.0
+    plot(outcome(False, "timeout"), tmp_path / "f.png")
+    assert (tmp_path / "f.png").stat().st_size > 1000
