@@ -225,7 +225,8 @@ def _fly_dry_run(args, m, route, goal, model) -> int:
     from .sim.dryrun import dry_run
     from .sim.world import CameraSpec
 
-    seen = "oracle (the simulator's exact distances)" if model is None else model.name
+    seen = "oracle (the simulator's exact distances)" if model is None else \
+        f"{model.name} ({getattr(model, 'backend', 'python')})"
     print(f"dry run: simulated Crazyflie (seed {args.seed}) under cflib, MuJoCo world from "
           f"{m.source}, perception: {seen}", flush=True)
     result = dry_run(m, route, seed=args.seed, model=model,
@@ -488,10 +489,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="fly a simulated Crazyflie (through cflib, on simulated time)")
     fly.add_argument("--camera", default="0", metavar="SRC",
                      help="real flights: video device index, file or URL (default 0)")
-    fly.add_argument("--perception", default="oracle", metavar="MODEL",
-                     help="obstacle distances: nsidora (the shipped models/nsidora.pt), a "
-                          "checkpoint FILE, or oracle (the simulator's exact distances, dry "
-                          "runs only; default until models/nsidora.pt ships)")
+    fly.add_argument("--perception", default="nsidora", metavar="MODEL",
+                     help="obstacle distances: nsidora (the shipped models/nsidora.pt, the "
+                          "default), a checkpoint FILE, or oracle (the simulator's exact "
+                          "distances: a simulator option, dry runs only)")
     fly.add_argument("--seed", type=int, default=0,
                      help="dry runs: textures, lights, people, sensor noise (default 0)")
     fly.add_argument("--speed", type=_number(0.1, 1.5), default=0.6,

@@ -26,7 +26,7 @@ def test_fly_to_room235_dry_run_lands_there(capsys):
     out = capsys.readouterr().out
     assert rc == 0, out[-2000:]
     assert "dock → room231 → room233 → junction → room235" in out
-    assert "leg 1/4" in out and "leg 4/4" in out and "(oracle)" in out
+    assert "leg 1/4" in out and "leg 4/4" in out and "(nsidora:nsidora.pt)" in out  # the default
     assert "landed" in out and "from room235" in out
     miss = float(out.split("the drone is ")[1].split(" m from room235")[0])
     assert miss < 0.5
@@ -153,9 +153,14 @@ def test_fly_usage_errors_exit_2(argv, capsys):
     assert "groundstation fly: error:" in capsys.readouterr().err
 
 
-def test_a_real_flight_without_a_trained_model_is_refused(capsys):
-    assert cli.main(["fly", "--to", "room235", "--uri", "radio://0/80/2M/E7E7E7E7E7"]) == 2
+def test_a_real_flight_flies_on_nsidora_and_never_on_the_oracle(capsys):
+    argv = ["fly", "--to", "room235", "--uri", "radio://0/80/2M/E7E7E7E7E7"]
+    assert cli.main([*argv, "--perception", "oracle"]) == 2
     assert "oracle exists only in the simulator" in capsys.readouterr().err
+    assert cli.main(argv) == 3  # the default model loads; no Crazyradio here: one line, exit 3
+    captured = capsys.readouterr()
+    assert "on nsidora:nsidora.pt" in captured.out
+    assert captured.err.count("\n") == 1 and "cannot connect to radio://" in captured.err
 
 
 def test_the_shipped_nsidora_model_flies_to_room235_and_round_the_box():
@@ -164,9 +169,11 @@ def test_the_shipped_nsidora_model_flies_to_room235_and_round_the_box():
     from groundstation.perception.nsidora import NSIDORA
     model = NSIDORA("models/nsidora.pt")
     lab = load_map("maps/lab.yaml")
-    result = dry_run(lab, plan(lab, "room235"), seed=0, model=model, progress=lambda _: None)
-    assert result.error is None, result.error
-    assert result.truth_miss_m < 0.5
+    for seed in (0, 1):
+        result = dry_run(lab, plan(lab, "room235"), seed=seed, model=model,
+                         progress=lambda _: None)
+        assert result.error is None, result.error
+        assert result.truth_miss_m < 0.5
     m = parse_map(STRAIGHT_WITH_BOX, "box-in-the-way")
     result = dry_run(m, plan(m, "end"), seed=4, model=model, progress=lambda _: None)
     assert result.error is None and not result.crashed, result.error
