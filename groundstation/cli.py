@@ -144,8 +144,14 @@ def cmd_map_generate(args) -> int:
     m = parse_map(doc, args.out)
     out = Path(args.out)
     tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(yaml.safe_dump(doc, sort_keys=False, width=100, default_flow_style=None))
-    os.replace(tmp, out)
+    try:
+        tmp.write_text(yaml.safe_dump(doc, sort_keys=False, width=100, default_flow_style=None))
+        os.replace(tmp, out)
+    except OSError as e:
+        if tmp.parent.exists():
+            tmp.unlink(missing_ok=True)  # nothing half-written stays
+        raise UsageError(f"{out}: cannot write the map ({e.strerror}); pick a writable "
+                         f"path") from None
     length = sum(c.length for c in m.corridors)
     print(f"{out}: {m.name}, {len(m.places)} places, {len(m.corridors)} corridors "
           f"({length:.0f} m), ceiling {m.ceiling} m, {len(m.people)} walkers")

@@ -1,18 +1,18 @@
-"""Routes over a corridor map: shortest paths on the graph of places, corridors weighted by
-their Euclidean length (networkx), as the indoor assistant of the thesis plans "fly to room
-235".
+"""Routes over a corridor map: Dijkstra on the graph of places, corridors weighted by their
+Euclidean length, as the indoor assistant of the thesis plans "fly to room 235".
 
-The search is Dijkstra's, guided: networkx's A* with the straight-line distance to the goal
-as heuristic. Corridors are straight, so a corridor is never shorter than the straight line
-between its ends: the heuristic is consistent and A* is Dijkstra on reduced costs — the same
-shortest routes (tested against ``nx.dijkstra_path``), found after settling fewer places (on
-10,000 places about 4× faster; ``groundstation bench planner``)."""
+The graph is networkx's (``graph``); the search is scipy's compiled Dijkstra
+(``scipy.sparse.csgraph.dijkstra``, already installed with cflib) on the graph's adjacency
+matrix, built once per graph and kept in it: 1.8 ms on 10,000 places, where networkx's own
+``dijkstra_path`` takes ~20 ms and its A* ~8 ms (``groundstation bench planner``). The routes
+are networkx's shortest paths (tested against ``nx.dijkstra_path_length``)."""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import networkx as nx
+import numpy as np
+from scipy.sparse.csgraph import dijkstra
 
 from .errors import UsageError
 from .maps import CorridorMap, Place
@@ -50,6 +50,7 @@ def graph(m: CorridorMap) -> nx.Graph:
         # Two corridors between the same places: the shorter one wins.
         if not g.has_edge(c.a, c.b) or g[c.a][c.b]["weight"] > c.length:
             g.add_edge(c.a, c.b, weight=c.length, width=c.width)
+    _matrix(g)
     return g
 
 
@@ -60,18 +61,28 @@ def plan(m: CorridorMap, goal: str, start: str | None = None, g: nx.Graph | None
     g = g if g is not None else graph(m)
     if a.id == b.id:
         return Route(())
-    nodes = g.nodes
-
-    def straight_line(u, v):
-        (x0, y0), (x1, y1) = nodes[u]["place"].xy, nodes[v]["place"].xy
-        return math.hypot(x1 - x0, y1 - y0)
-    try:
-        ids = nx.astar_path(g, a.id, b.id, heuristic=straight_line, weight="weight")
-    except nx.NetworkXNoPath:
+    nodes, index, adjacency = _matrix(g)
+    dist, pred = dijkstra(adjacency, directed=False, indices=index[a.id],
+                          return_predecessors=True)
+    if not np.isfinite(dist[index[b.id]]):
         raise NoRouteError(f"{m.source}: no corridor connects {a.id!r} to {b.id!r}; "
-                           f"add a corridor between them to the map") from None
-    return Route(tuple(Leg(nodes[u]["place"], nodes[v]["place"], g[u][v]["weight"],
+                           f"add a corridor between them to the map")
+    ids = [index[b.id]]
+    while ids[-1] != index[a.id]:
+        ids.append(int(pred[ids[-1]]))
+    ids = [nodes[i] for i in reversed(ids)]
+    return Route(tuple(Leg(g.nodes[u]["place"], g.nodes[v]["place"], g[u][v]["weight"],
                            g[u][v]["width"]) for u, v in zip(ids, ids[1:])))
+
+
+def _matrix(g: nx.Graph):
+    """(node ids, id → row, CSR adjacency of corridor lengths), built once and kept in the
+    graph (a planner's graph is not changed after ``graph`` made it)."""
+    if "csr" not in g.graph:
+        nodes = list(g.nodes)
+        adjacency = nx.to_scipy_sparse_array(g, nodelist=nodes, weight="weight", format="csr")
+        g.graph["csr"] = (nodes, {n: i for i, n in enumerate(nodes)}, adjacency)
+    return g.graph["csr"]
 
 
 def tour(m: CorridorMap, start: str | None = None, g: nx.Graph | None = None) -> Route:

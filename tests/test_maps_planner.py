@@ -180,7 +180,7 @@ def test_a_generated_building_renders_and_its_walls_enclose_its_corridors():
         w.close()
 
 
-def test_guided_search_finds_dijkstras_shortest_routes():
+def test_routes_are_networkx_shortest_paths_on_generated_buildings():
     import networkx as nx
     import numpy as np
 
@@ -194,3 +194,10 @@ def test_guided_search_finds_dijkstras_shortest_routes():
             a, b = (m.places[i].id for i in rng.choice(len(m.places), 2, replace=False))
             want = nx.dijkstra_path_length(g, a, b, weight="weight")
             assert plan(m, b, a, g).length == pytest.approx(want, rel=1e-12)
+
+
+def test_map_generate_to_an_unwritable_place_is_one_line(tmp_path, capsys):
+    from groundstation import cli
+    assert cli.main(["map", "generate", "--out", str(tmp_path / "no" / "such" / "m.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot write the map" in err

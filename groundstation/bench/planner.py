@@ -35,7 +35,7 @@ def run(sizes=SIZES, queries: int = 30, seed: int = 0) -> dict:
 
 
 def format_table(r: dict) -> str:
-    lines = ["planner (Dijkstra guided by the straight line: networkx A*), random start and goal, generated buildings",
+    lines = ["planner (Dijkstra: scipy's csgraph on the networkx graph), random start and goal, generated buildings",
              f"  {'places':>7s} {'corridors':>9s} {'graph ms':>9s} {'plan ms p50':>12s} "
              f"{'max':>7s} {'legs':>6s}"]
     for row in r["planner"]:
