@@ -377,35 +377,26 @@ def cmd_model_check(args) -> int:
 
 # ---------------------------------------------------------------------- bench
 def cmd_bench(args) -> int:
-    from .bench import link
+    import importlib
 
-    if args.what in ("perception", "all"):
-        from .bench import perception
-        print("measuring perception (about 20 s)…", file=sys.stderr, flush=True)
-        result = perception.run(seconds=min(args.seconds, 3.0), threads=args.threads)
+    runs = {  # name: (what it does while it runs, how to run it)
+        "perception": ("measuring perception (about 20 s)",
+                       lambda m: m.run(seconds=min(args.seconds, 3.0), threads=args.threads)),
+        "planner": ("timing the planner on generated maps (about 10 s)", lambda m: m.run()),
+        "render": ("timing the simulated world (about 5 s)", lambda m: m.run()),
+        "link": ("measuring the link (about 30 s)",
+                 lambda m: m.run(seconds=args.seconds, connects=args.connects)),
+    }
+    for name, (doing, run) in runs.items():
+        if args.what not in (name, "all"):
+            continue
+        module = importlib.import_module(f".bench.{name}", __package__)
+        print(f"{doing}…", file=sys.stderr, flush=True)
+        result = run(module)
         if args.json:
-            print(json.dumps({"perception": result} if args.what == "all" else result))
+            print(json.dumps({name: result} if args.what == "all" else result))
         else:
-            print(perception.format_table(result))
-    if args.what in ("planner", "all"):
-        from .bench import planner
-        print("timing the planner on generated maps (about 10 s)…", file=sys.stderr, flush=True)
-        result = planner.run()
-        print(json.dumps({"planner": result} if args.what == "all" else result) if args.json
-              else planner.format_table(result))
-    if args.what in ("render", "all"):
-        from .bench import render
-        print("timing the simulated world (about 5 s)…", file=sys.stderr, flush=True)
-        result = render.run()
-        print(json.dumps({"render": result} if args.what == "all" else result) if args.json
-              else render.format_table(result))
-    if args.what in ("link", "all"):
-        print("measuring the link (about 30 s)…", file=sys.stderr, flush=True)
-        result = link.run(seconds=args.seconds, connects=args.connects)
-        if args.json:
-            print(json.dumps({"link": result}))
-        else:
-            print(link.format_table(result))
+            print(module.format_table(result))
     return 0
 
 

@@ -45,3 +45,26 @@ def test_bench_link_smoke():
         assert stream["telemetry_latency_ms"]["p50"] >= 0
     assert "setpoint gap p99" in link_bench.format_table(result)
     json.dumps(result)
+
+
+def test_bench_planner_and_render_print_their_figures(capsys):
+    import json
+
+    from groundstation import cli
+    from groundstation.bench import planner, render
+    r = planner.run(sizes=(10, 200), queries=3)
+    assert [row["places"] for row in r["planner"]] == [10, 200]
+    assert all(row["plan_ms_p50"] > 0 and row["legs_mean"] >= 1 for row in r["planner"])
+    assert "plan ms p50" in planner.format_table(r)
+    w = render.run(seconds=0.3)
+    assert w["render_fps"] > 1 and w["render_size"] == "256x160"
+    assert cli.main(["bench", "render", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["render_fps"] > 1
+
+
+def test_bench_perception_times_both_networks_in_one_run():
+    from groundstation.bench import perception
+    r = perception.run(seconds=0.2)
+    assert r["nsidora_fps"] > 0 and r["two_stream_fps"] > 0
+    assert r["speedup"] == r["nsidora_fps"] / r["two_stream_fps"] and r["speedup"] > 1
+    assert "NSIDORA / two-stream" in perception.format_table(r)
