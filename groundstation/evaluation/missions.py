@@ -4,8 +4,8 @@ simulated Crazyflie — on the simulated clock.
 
 Mission i (seeded by ``[seed, i]``): a map (round robin over ``maps``), a random start and
 goal place, 0–3 random boxes in the route's corridors, each leaving a gap of at least 0.9 m
-(none within 1.2 m of a place of the route: take-off, corners, landing), 0–2 extra walkers on the route's corridors, a random building
-look (textures, lights). It succeeds when the drone lands within 0.5 m of the goal (true
+(none within 1.2 m of a place of the route: take-off, corners, landing), 0–2 extra walkers
+on the route's corridors, a random building look (textures, lights). It succeeds when the drone lands within 0.5 m of the goal (true
 position), without a collision, inside the time limit ``mission.time_limit`` (30 s + 5 s per
 metre of route at 0.6 m/s).
 """
@@ -220,12 +220,14 @@ def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
         length = max(math.dist(c.ends[0], c.ends[1]), 1e-9)
         ux, uy = (bx - ax) / length, (by - ay) / length
         nx, ny, hw = -uy, ux, c.width / 2
-        pts = [(ax - ux * hw + nx * hw, ay - uy * hw + ny * hw), (bx + ux * hw + nx * hw, by + uy * hw + ny * hw),
-               (bx + ux * hw - nx * hw, by + uy * hw - ny * hw), (ax - ux * hw - nx * hw, ay - uy * hw - ny * hw)]
+        pts = [(x - sx * ux * hw + side * nx * hw, y - sx * uy * hw + side * ny * hw)
+               for (x, y, sx), side in (((ax, ay, 1), 1), ((bx, by, -1), 1),
+                                        ((bx, by, -1), -1), ((ax, ay, 1), -1))]
         cv2.fillPoly(img, [np.array([px(*p) for p in pts], np.int32)], (235, 235, 235))
     for r in m.rooms:
         cx, cy, sx, sy = *r.center, *r.size
-        cv2.rectangle(img, px(cx - sx / 2, cy - sy / 2), px(cx + sx / 2, cy + sy / 2), (235, 235, 235), -1)
+        cv2.rectangle(img, px(cx - sx / 2, cy - sy / 2), px(cx + sx / 2, cy + sy / 2),
+                      (235, 235, 235), -1)
     for ob in [*([o_[0], o_[1], o_[2], o_[3]] for o_ in o.mission.obstacles),
                *([b.min[0], b.min[1], b.max[0], b.max[1]] for b in m.obstacles)]:
         cv2.rectangle(img, px(ob[0], ob[1]), px(ob[2], ob[3]), (60, 60, 160), -1)
