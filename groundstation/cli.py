@@ -185,25 +185,31 @@ def cmd_fly(args) -> int:
 SHIPPED_MODEL = "models/nsidora.pt"
 
 
+def _model_path(perception: str) -> str:
+    """What ``--perception`` names as a file: the shipped model for "nsidora", the file
+    itself otherwise; "oracle" stays "oracle"."""
+    from pathlib import Path
+
+    if perception != "nsidora":
+        return perception
+    path = Path(__file__).resolve().parent.parent / SHIPPED_MODEL
+    if not path.exists():
+        raise UsageError(f"no trained model at {SHIPPED_MODEL}: train one with "
+                         f"`groundstation train depth`, or fly a dry run with "
+                         f"--perception oracle")
+    return str(path)
+
+
 def _obstacle_model(args):
     """The obstacle model ``--perception`` names: oracle (dry runs only), nsidora (the shipped
     model) or a checkpoint file."""
-    from pathlib import Path
-
     if args.perception == "oracle":
         if not args.dry_run:
             raise UsageError("--perception oracle exists only in the simulator: add --dry-run, "
                              "or fly on a trained model (--perception nsidora or FILE)")
         return None
     from .perception.nsidora import NSIDORA
-    path = Path(args.perception)
-    if args.perception == "nsidora":
-        path = Path(__file__).resolve().parent.parent / SHIPPED_MODEL
-        if not path.exists():
-            raise UsageError(f"no trained model at {SHIPPED_MODEL}: train one with "
-                             f"`groundstation train depth`, or fly a dry run with "
-                             f"--perception oracle")
-    return NSIDORA(path)
+    return NSIDORA(_model_path(args.perception))
 
 
 def _fly_real(args, m, route, goal, model) -> int:
@@ -300,10 +306,7 @@ def cmd_eval_missions(args) -> int:
 
     from .evaluation.missions import evaluate
 
-    if args.perception == "nsidora":
-        perception = str(Path(__file__).resolve().parent.parent / SHIPPED_MODEL)
-    else:
-        perception = args.perception
+    perception = _model_path(args.perception)
     if perception != "oracle":
         from .perception import checkpoint
         checkpoint.load(perception, expect="nsidora")  # a bad file fails here, not in a worker

@@ -3,26 +3,16 @@ preprocessing and decoding included (BGR frame → distances; for the two-stream
 optical flow), on every installed runtime, side by side in one run."""
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from . import rate
 from ..perception.nsidora import INPUT_HW, FrameDistances, NSIDORNet, TwoStreamNet, flow_input
 
 SHIPPED = Path(__file__).resolve().parent.parent.parent / "models" / "nsidora.pt"
 BACKENDS = ("openvino", "onnx", "torch")
-
-
-def _fps(step, seconds: float) -> float:
-    for n in range(10):
-        step(n)
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        step(n)
-        n += 1
-    return n / (time.perf_counter() - t0)
 
 
 def run(seconds: float = 3.0, threads: int = 1) -> dict:
@@ -43,10 +33,10 @@ def run(seconds: float = 3.0, threads: int = 1) -> dict:
                 fd = FrameDistances(model, cfg, backend, threads)
             except ImportError:
                 continue
-            result[f"{name}_{backend}_fps"] = _fps(
+            result[f"{name}_{backend}_fps"] = rate(
                 lambda n: fd(frames[n % 2], frames[(n + 1) % 2]), seconds)
             result[f"{name}_{backend}_runtime"] = fd.backend
-    result["optical_flow_fps"] = _fps(lambda n: flow_input(frames[(n + 1) % 2], frames[n % 2]),
+    result["optical_flow_fps"] = rate(lambda n: flow_input(frames[(n + 1) % 2], frames[n % 2]),
                                       seconds)
     for name in ("nsidora", "two_stream"):
         best = max((b for b in BACKENDS if f"{name}_{b}_fps" in result),

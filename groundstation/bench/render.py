@@ -3,21 +3,11 @@
 ``mj_multiRay``, collisions)."""
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
+from . import rate
 from ..maps import load_map
 from ..sim.world import MapWorld
-
-
-def _rate(fn, seconds: float) -> float:
-    fn(0)
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        fn(n)
-        n += 1
-    return n / (time.perf_counter() - t0)
 
 
 def run(seconds: float = 2.0, map_path: str = "maps/lab.yaml") -> dict:
@@ -27,9 +17,9 @@ def run(seconds: float = 2.0, map_path: str = "maps/lab.yaml") -> dict:
     poses = [(float(rng.uniform(0, 26)), float(rng.uniform(-0.8, 0.8)), 1.0,
               float(rng.uniform(-180, 180))) for _ in range(64)]
     try:
-        render = _rate(lambda n: world.render(*poses[n % 64]), seconds)
-        labels = _rate(lambda n: world.window_distances(*poses[n % 64]), seconds / 2)
-        collide = _rate(lambda n: world.collision(*poses[n % 64][:3]), seconds / 2)
+        render = rate(lambda n: world.render(*poses[n % 64]), seconds)
+        labels = rate(lambda n: world.window_distances(*poses[n % 64]), seconds / 2)
+        collide = rate(lambda n: world.collision(*poses[n % 64][:3]), seconds / 2)
     finally:
         world.close()
     h, w = world.camera.height, world.camera.width

@@ -140,9 +140,7 @@ def flow_input(previous_bgr: np.ndarray, current_bgr: np.ndarray) -> np.ndarray:
 
 def to_tensor(bgr: np.ndarray) -> torch.Tensor:
     """H×W×3 uint8 BGR → 1×3×160×256 float in [0, 1], RGB, resized if needed."""
-    if bgr.shape[:2] != INPUT_HW:
-        bgr = cv2.resize(bgr, (INPUT_HW[1], INPUT_HW[0]), interpolation=cv2.INTER_AREA)
-    rgb = np.ascontiguousarray(bgr[:, :, ::-1])
+    rgb = np.ascontiguousarray(_input_sized(bgr)[:, :, ::-1])
     return torch.from_numpy(rgb).permute(2, 0, 1).unsqueeze(0).float().div_(255.0)
 
 
@@ -167,6 +165,13 @@ def _register() -> None:
 _register()
 
 
+def _input_sized(bgr: np.ndarray) -> np.ndarray:
+    """A frame at the network's input size, contiguous (any camera size is resized)."""
+    if bgr.shape[:2] != INPUT_HW:
+        bgr = cv2.resize(bgr, (INPUT_HW[1], INPUT_HW[0]), interpolation=cv2.INTER_AREA)
+    return np.ascontiguousarray(bgr)
+
+
 class FrameDistances:
     """A trained network compiled for batch-1 frames (``perception.runtime``): a BGR frame —
     and for the two-stream model the previous one — to the three distances (m). What the
@@ -183,14 +188,10 @@ class FrameDistances:
 
     def raw(self, bgr: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
         """The network's output for one frame: 3 log-distances, or 3×(K−1) logits."""
-        if bgr.shape[:2] != INPUT_HW:
-            bgr = cv2.resize(bgr, (INPUT_HW[1], INPUT_HW[0]), interpolation=cv2.INTER_AREA)
-        bgr = np.ascontiguousarray(bgr)
+        bgr = _input_sized(bgr)
         if self.kind != "two-stream":
             return self._run(bgr)[0]
-        prev = bgr if previous is None else previous
-        if prev.shape[:2] != INPUT_HW:
-            prev = cv2.resize(prev, (INPUT_HW[1], INPUT_HW[0]), interpolation=cv2.INTER_AREA)
+        prev = bgr if previous is None else _input_sized(previous)
         flow = np.ascontiguousarray(flow_input(prev, bgr).transpose(2, 0, 1)[None])
         return self._run(bgr, flow)[0]
 

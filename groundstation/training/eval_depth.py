@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -58,12 +57,7 @@ def run(args) -> dict:
 def batch1_fps(net: FrameDistances, seconds: float = 2.0) -> float:
     """Frames per second, one frame at a time, preprocessing and decoding included (for the
     two-stream model the optical flow too)."""
+    from ..bench import rate
     rng = np.random.default_rng(0)
     frames = [rng.integers(0, 255, (160, 256, 3), dtype=np.uint8) for _ in range(2)]
-    for n in range(5):
-        net(frames[n % 2], frames[(n + 1) % 2])
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds or n < 10:
-        net(frames[n % 2], frames[(n + 1) % 2])
-        n += 1
-    return n / (time.perf_counter() - t0)
+    return rate(lambda n: net(frames[n % 2], frames[(n + 1) % 2]), seconds, warmup=5)
