@@ -183,6 +183,7 @@ def cmd_fly(args) -> int:
 
 
 SHIPPED_MODEL = "models/nsidora.pt"
+SHIPPED_HEADING = "models/heading.pt"
 
 
 def _model_path(perception: str) -> str:
@@ -260,6 +261,120 @@ def _fly_dry_run(args, m, route, goal, model) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- follow
+def _heading_path(name: str) -> str | None:
+    """What ``--heading`` names: the shipped model ("heading"), a file, or "none"."""
+    from pathlib import Path
+
+    if name == "none":
+        return None
+    if name != "heading":
+        if not Path(name).is_file():
+            raise UsageError(f"{name}: no such heading model; train one with `groundstation "
+                             f"train heading`, or pass --heading none (no feed-forward)")
+        return name
+    path = Path(__file__).resolve().parent.parent / SHIPPED_HEADING
+    if not path.exists():
+        raise UsageError(f"no trained heading model at {SHIPPED_HEADING}: train one with "
+                         f"`groundstation train heading`, or pass --heading none")
+    return str(path)
+
+
+def cmd_follow(args) -> int:
+    from .maps import load_map
+
+    m = load_map(args.map)
+    heading = _heading_path(args.heading)
+    if heading:
+        from .perception import checkpoint
+        checkpoint.load(heading, expect="heading")  # a bad file fails here, with its reason
+    if args.detector == "oracle" and not args.dry_run:
+        raise UsageError("--detector oracle exists only in the simulator: add --dry-run, or "
+                         "use hog or an ONNX person detector")
+    model = _obstacle_model(args)
+    if args.dry_run:
+        return _follow_dry_run(args, m, model, heading)
+    return _follow_real(args, m, model, heading)
+
+
+def _people_perception(args, heading, focal_px: float):
+    from .perception.heading import HeadingEstimator
+    from .perception.people import HogDetector, OnnxDetector, PersonPerception
+
+    det = HogDetector() if args.detector == "hog" else OnnxDetector(args.detector)
+    return PersonPerception(det, HeadingEstimator(heading) if heading else None, focal_px)
+
+
+def _follow_real(args, m, model, heading) -> int:
+    import asyncio
+    import math
+
+    from .camera import CaptureCamera, parse_source
+    from .control.follow import FollowConfig
+    from .drone import Drone
+    from .following import follow_person
+
+    camera = CaptureCamera(parse_source(args.camera))
+    focal = (args.width / 2) / math.tan(math.radians(args.fov) / 2)
+    people = _people_perception(args, heading, focal)
+    start = m.start.xy
+    print(f"following with {args.uri}: {people.name}, obstacles {model.name}, keeping "
+          f"{args.distance:.1f} m for up to {args.duration:.0f} s", flush=True)
+    report = asyncio.run(follow_person(
+        Drone(), args.uri, camera, model, people, m, (start[0], start[1], args.facing),
+        duration=args.duration, config=FollowConfig(distance=args.distance,
+                                                    feed_forward=heading is not None),
+        progress=lambda line: print(line, flush=True)))
+    result = {"in_view": report.in_view, "distance_error_m": report.distance_error_m,
+              "collisions": None, "flight_s": report.flight_s, "estimated": True}
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
+def _follow_dry_run(args, m, model, heading) -> int:
+    from .errors import FlightError
+    from .sim.camera import Artefacts
+    from .sim.dryrun import dry_run_follow
+
+    walk = None
+    if args.walk == "map":
+        if not m.people:
+            raise UsageError(f"{m.source}: the map has no people; use --walk generated")
+        p = m.people[0]
+        import math
+        (x0, y0), (x1, y1) = p.path[0], p.path[1]
+        u = math.atan2(y1 - y0, x1 - x0)
+        walk = ([tuple(q) for q in p.path],
+                (x0 - 2.2 * math.cos(u), y0 - 2.2 * math.sin(u), math.degrees(u)))
+        if not m.is_free(walk[1][0], walk[1][1], margin=0.2):
+            walk = ([(x0 + 2.2 * math.cos(u), y0 + 2.2 * math.sin(u))] + [tuple(q) for q in p.path[1:]],
+                    (x0, y0, math.degrees(u)))
+    print(f"{m.name}: dry run, following a simulated walker (seed {args.seed}); detector "
+          f"{args.detector}, heading {'off' if heading is None else heading}, obstacles "
+          f"{model.name if model else 'oracle'}", flush=True)
+    r = dry_run_follow(m, seed=args.seed, walk=walk, distance=args.distance,
+                       detector=args.detector, heading_model=heading, model=model,
+                       feed_forward=heading is not None and not args.no_feed_forward,
+                       progress=lambda line: print(line, flush=True),
+                       artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
+                       realtime=args.realtime, extra_people=not args.alone)
+    result = {"in_view": r.in_view, "distance_error_m": r.distance_error_m,
+              "collisions": r.collisions, "walk_m": r.walk_m, "sim_time_s": round(r.sim_time_s, 2),
+              "wall_s": round(r.wall_s, 2), "seed": args.seed, "map": m.name,
+              "error": str(r.error) if r.error else None}
+    print(f"report: person in view {100 * r.in_view:.0f} % of the {r.walk_m:.1f} m walk, mean "
+          f"distance error {r.distance_error_m:.2f} m (truth), collisions {r.collisions}"
+          + (f" ({r.crash_reason})" if r.crash_reason else ""), flush=True)
+    if args.json:
+        print(json.dumps(result))
+    if r.error is not None:
+        raise r.error
+    if r.collisions:
+        raise FlightError(f"the simulated drone crashed: {r.crash_reason}")
+    return 0
+
+
 # ---------------------------------------------------------------------- dataset
 def cmd_dataset_depth(args) -> int:
     from pathlib import Path
@@ -277,6 +392,26 @@ def cmd_dataset_depth(args) -> int:
               disable=args.quiet) as bar:
         n = generate(out, args.maps, args.frames, args.seed, progress=bar.update)
     print(f"{out}: {n} frames with window labels (labels.csv, frames/)")
+    return 0
+
+
+def cmd_dataset_heading(args) -> int:
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from .training.heading_data import generate, read_rows
+
+    out = Path(args.out)
+    have = len(read_rows(out)) if (out / "labels.csv").exists() else 0
+    if have >= args.crops:
+        print(f"{out}: already has {have} crops")
+        return 0
+    with tqdm(total=args.crops, initial=have, unit="crop", desc="rendering",
+              disable=args.quiet) as bar:
+        n = generate(out, args.maps, args.crops, args.seed, progress=bar.update,
+                     seq_frames=args.sequence)
+    print(f"{out}: {n} person crops with heading labels (labels.csv, crops/)")
     return 0
 
 
@@ -298,6 +433,54 @@ def cmd_eval_depth(args) -> int:
     result = run(args)
     if args.json:
         print(json.dumps(result))
+    return 0
+
+
+def cmd_train_heading(args) -> int:
+    from .training.train_heading import train
+
+    best = train(args)
+    print(f"{args.out}: best checkpoint (epoch {best['epoch']}, lowest validation MSE "
+          f"{best['val_loss']:.4f}); AngleDiff {best['val_angle_diff_rad']:.3f} rad, Acc "
+          f"{100 * best['val_acc']:.1f} % on the validation crops")
+    return 0
+
+
+def cmd_eval_heading(args) -> int:
+    from .training.eval_heading import run
+
+    result = run(args)
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
+def cmd_eval_follow(args) -> int:
+    from .evaluation.follow import evaluate
+    from .maps import load_map
+
+    for path in args.maps:
+        load_map(path)
+    heading = _heading_path(args.heading)
+    perception = _model_path(args.perception)
+    print(f"{args.n} walks per map on {', '.join(m.split('/')[-1] for m in args.maps)} (seed "
+          f"{args.seed}), detector {args.detector}, heading {heading or 'none'}"
+          + (", with and without feed-forward" if heading and not args.no_ablation else ""),
+          flush=True)
+    r = evaluate(args.maps, args.n, args.seed, args.detector, heading, perception, args.jobs,
+                 not args.no_ablation, progress=lambda line: print(line, flush=True),
+                 out=args.out)
+    for key, label in (("feed_forward", "with heading feed-forward"),
+                       ("no_feed_forward", "without feed-forward")):
+        if key in r:
+            a = r[key]
+            err = f"{a['distance_error_m']:.2f} m" if a["distance_error_m"] is not None else "n/a"
+            print(f"{label}: in view {100 * a['in_view']:.1f} % (worst walk "
+                  f"{100 * a['in_view_min']:.0f} %, {a['walks_in_view_90']}/{a['walks']} walks "
+                  f"≥ 90 %), distance error {err}, collisions {a['collisions']}")
+    print(f"{r['wall_s']:.0f} s wall")
+    if args.json:
+        print(json.dumps(r))
     return 0
 
 
@@ -520,6 +703,56 @@ def build_parser() -> argparse.ArgumentParser:
                           "(default 30 s + 3× the cruise time of the route)")
     fly.set_defaults(func=cmd_fly)
 
+    follow = sub.add_parser(
+        "follow", help="follow a walking person",
+        description="Take off, find the person in the camera (HOG people detector, or your "
+                    "ONNX detector), track them, read their walking direction from the crop "
+                    "(models/heading.pt) and keep them centred at --distance, flying along "
+                    "the trail they walked, anticipating with their heading, kept off walls by "
+                    "the obstacle distances; out of sight: fly on to where they were last "
+                    "seen, search by yawing, land after 15 s. --dry-run follows a simulated "
+                    "walker (a generated walk with turns, or the map's first person).",
+        epilog="Exit codes as `fly`; 5 also when the person was lost (after landing).")
+    follow.add_argument("--map", default=DEFAULT_MAP, metavar="FILE",
+                        help=f"corridor map (default {DEFAULT_MAP})")
+    ftarget = follow.add_mutually_exclusive_group(required=True)
+    ftarget.add_argument("--uri", help="the real drone, e.g. radio://0/80/2M/E7E7E7E7E7")
+    ftarget.add_argument("--dry-run", action="store_true",
+                         help="a simulated Crazyflie and walker (through cflib, simulated time)")
+    follow.add_argument("--distance", type=_number(0.8, 5.0), default=2.0,
+                        help="metres kept to the person (2.0)")
+    follow.add_argument("--seed", type=int, default=0, help="dry runs: world and walk (0)")
+    follow.add_argument("--walk", choices=["generated", "map"], default="generated",
+                        help="dry runs: a generated walk with turns, or the map's first person")
+    follow.add_argument("--detector", default="hog", metavar="hog|oracle|FILE.onnx",
+                        help="person detector: hog (OpenCV, default), an ONNX SSD/YOLO file, or "
+                             "oracle (the simulator's exact boxes; dry runs only)")
+    follow.add_argument("--heading", default="heading", metavar="heading|FILE|none",
+                        help="heading model: the shipped models/heading.pt (default), a "
+                             "checkpoint, or none (no heading feed-forward)")
+    follow.add_argument("--no-feed-forward", action="store_true",
+                        help="estimate heading but do not feed it forward (ablation)")
+    follow.add_argument("--perception", default="nsidora", metavar="MODEL",
+                        help="obstacle distances, as for fly (nsidora, FILE, or oracle in dry runs)")
+    follow.add_argument("--camera", default="0", metavar="SRC",
+                        help="real flights: video device index, file or URL (default 0)")
+    follow.add_argument("--fov", type=_number(40.0, 150.0), default=90.0,
+                        help="real camera: horizontal field of view, degrees (90)")
+    follow.add_argument("--width", type=_positive_int, default=256,
+                        help="real camera: frame width in pixels the detector sees (256)")
+    follow.add_argument("--facing", type=float, default=0.0,
+                        help="real flights: the drone's heading at take-off, degrees (0)")
+    follow.add_argument("--duration", type=_seconds, default=120.0,
+                        help="real flights: land after this many seconds (120)")
+    follow.add_argument("--alone", action="store_true",
+                        help="dry runs: leave out the map's other walkers")
+    follow.add_argument("--clean-camera", action="store_true",
+                        help="dry runs: no analog-video artefacts")
+    follow.add_argument("--realtime", action="store_true",
+                        help="dry runs: at wall-clock pace instead of simulated time")
+    follow.add_argument("--json", action="store_true", help="last line: one JSON object")
+    follow.set_defaults(func=cmd_follow)
+
     dataset_sub = _group(sub, "dataset", "make training data in the simulator", "KIND")
     ddepth = dataset_sub.add_parser(
         "depth", help="frames with left/centre/right obstacle distances",
@@ -534,6 +767,25 @@ def build_parser() -> argparse.ArgumentParser:
     ddepth.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     ddepth.add_argument("--quiet", action="store_true", help="no progress bar")
     ddepth.set_defaults(func=cmd_dataset_depth)
+    dheading = dataset_sub.add_parser(
+        "heading", help="person crops with their walking direction",
+        description="Render crops of walking people (varied bodies, clothes, skin and hair, "
+                    "buildings and lights, distances 1.4-5 m, camera heights 0.4-2 m, the "
+                    "person anywhere across the view, partial occlusion by other walkers, "
+                    "analog-video artefacts), labelled with the heading in the thesis's "
+                    "convention (E = 0, N = pi/2, relative to the camera), in ordered "
+                    "per-actor sequences at 5 frames/s for the semi-supervised loss. "
+                    "Resumable: run again with a larger --crops to add more.")
+    dheading.add_argument("--out", required=True, metavar="DIR", help="where to write the set")
+    dheading.add_argument("--maps", nargs="+", default=["maps/lab.yaml", "maps/office.yaml"],
+                          metavar="FILE", help="maps to walk in (default lab and office)")
+    dheading.add_argument("--crops", "--frames", type=_positive_int, default=5000,
+                          help="crops in the set (default 5000)")
+    dheading.add_argument("--people", "--sequence", dest="sequence", type=_positive_int,
+                          default=32, help="crops per actor's sequence (default 32)")
+    dheading.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    dheading.add_argument("--quiet", action="store_true", help="no progress bar")
+    dheading.set_defaults(func=cmd_dataset_heading)
 
     train_sub = _group(sub, "train", "train a network on recorded or rendered data", "KIND")
     tdepth = train_sub.add_parser(
@@ -561,6 +813,44 @@ def build_parser() -> argparse.ArgumentParser:
     tdepth.add_argument("--quiet", action="store_true", help="no progress bar or epoch lines")
     tdepth.set_defaults(func=cmd_train_depth)
 
+    theading = train_sub.add_parser(
+        "heading", help="heading direction of a person (the thesis's HDE models)",
+        description="Train an extractor (base: Table 3.1, mobile: Table 3.2) with an estimator "
+                    "(vanilla, rnn, or ssl: vanilla plus the temporal triplet loss on each "
+                    "actor's unlabeled sequence) on a heading data set. Keeps the checkpoint "
+                    "with the lowest validation MSE at --out and a resumable state at "
+                    "--out.state.")
+    theading.add_argument("--data", nargs="+", required=True, metavar="DIR",
+                          help="data set(s) made by `groundstation dataset heading`")
+    theading.add_argument("--val", nargs="+", metavar="DIR",
+                          help="validation set(s) (default: every 10th actor of --data)")
+    theading.add_argument("--out", required=True, metavar="FILE", help="checkpoint to write")
+    theading.add_argument("--extractor", choices=["base", "mobile"], default="mobile")
+    theading.add_argument("--estimator", choices=["vanilla", "rnn", "ssl"], default="vanilla")
+    theading.add_argument("--labeled-fraction", type=_number(0.0, 1.0, above_low=True),
+                          default=1.0, help="share of training crops whose labels are used (1)")
+    theading.add_argument("--size", type=_positive_int, default=64,
+                          help="input crop size in pixels (64; the thesis used 192)")
+    theading.add_argument("--epochs", type=_positive_int, default=10)
+    theading.add_argument("--steps-per-epoch", type=int, default=0,
+                          help="steps per epoch (default: one pass over the labeled crops)")
+    theading.add_argument("--batch", type=_positive_int, default=64, help="labeled batch (64)")
+    theading.add_argument("--sequence", type=_positive_int, default=32,
+                          help="unlabeled crops per SSL step, one actor's (32)")
+    theading.add_argument("--triplets", type=_positive_int, default=64,
+                          help="random triplets per unlabeled sequence (64)")
+    theading.add_argument("--lam", "--lambda", dest="lam", type=float, default=0.005,
+                          help="weight of the unsupervised loss, lambda (0.005, Table 5.2)")
+    theading.add_argument("--epsilon", type=float, default=0.005,
+                          help="triplet margin epsilon (0.005)")
+    theading.add_argument("--lr", type=_number(1e-6, 1.0, above_low=True), default=2e-3)
+    theading.add_argument("--seed", type=int, default=0)
+    theading.add_argument("--threads", type=int, default=0,
+                          help="torch threads (default: all cores)")
+    theading.add_argument("--resume", action="store_true", help="continue from --out.state")
+    theading.add_argument("--quiet", action="store_true", help="no progress bar")
+    theading.set_defaults(func=cmd_train_heading)
+
     eval_sub = _group(sub, "eval", "evaluate a trained network", "KIND")
     edepth = eval_sub.add_parser(
         "depth", help="the NSIDORA paper's metrics on a data set",
@@ -580,6 +870,45 @@ def build_parser() -> argparse.ArgumentParser:
     edepth.add_argument("--plot", metavar="PNG", help="write the per-class RMSE chart here")
     edepth.add_argument("--json", action="store_true", help="last line: one JSON object")
     edepth.set_defaults(func=cmd_eval_depth)
+
+    eheading = eval_sub.add_parser(
+        "heading", help="heading-direction metrics of a model",
+        description="MSE, AngleDiff (rad, wrapped to [0, pi]) and Acc (AngleDiff <= pi/8) of a "
+                    "heading model on a data set, or on crops rendered now from --maps with "
+                    "--seed (default: the ring map, which no shipped training uses); each crop "
+                    "batch-1 through the flight's runtime, the box's bearing taken off.")
+    eheading.add_argument("--model", required=True, metavar="FILE")
+    src = eheading.add_mutually_exclusive_group(required=True)
+    src.add_argument("--data", nargs="+", metavar="DIR", help="data set(s) to score")
+    src.add_argument("--frames", "--crops", type=_positive_int, metavar="N",
+                     help="render N crops now")
+    eheading.add_argument("--maps", nargs="+", metavar="FILE", help="maps for --frames")
+    eheading.add_argument("--seed", type=int, default=99, help="seed for --frames (99)")
+    eheading.add_argument("--backend", choices=["auto", "openvino", "onnx", "torch"],
+                          default="auto")
+    eheading.add_argument("--json", action="store_true", help="last line: one JSON object")
+    eheading.set_defaults(func=cmd_eval_heading)
+
+    efollow = eval_sub.add_parser(
+        "follow", help="follow N simulated walks per map, with and without heading feed-forward",
+        description="Generated walks with turns on each map, each followed by the code of "
+                    "`follow --dry-run` (detector, tracker, heading, NSIDORA, cflib) on "
+                    "simulated time, once with the heading feed-forward and once without (the "
+                    "same walk, walker and world). Reports the share of each walk the person "
+                    "was in view (truth), the distance error and collisions.")
+    efollow.add_argument("--maps", nargs="+", metavar="FILE",
+                         default=["maps/lab.yaml", "maps/ring.yaml", "maps/office.yaml"])
+    efollow.add_argument("--n", type=_positive_int, default=5, help="walks per map (5)")
+    efollow.add_argument("--seed", type=int, default=0, help="first walk's seed (0)")
+    efollow.add_argument("--detector", default="hog", metavar="hog|oracle|FILE.onnx")
+    efollow.add_argument("--heading", default="heading", metavar="heading|FILE|none")
+    efollow.add_argument("--perception", default="nsidora", metavar="oracle|nsidora|FILE")
+    efollow.add_argument("--no-ablation", action="store_true",
+                         help="only with feed-forward (half the time)")
+    efollow.add_argument("--jobs", type=_positive_int, default=2, help="processes (2)")
+    efollow.add_argument("--out", metavar="DIR", help="write walks.jsonl here")
+    efollow.add_argument("--json", action="store_true", help="last line: one JSON object")
+    efollow.set_defaults(func=cmd_eval_follow)
 
     emissions = eval_sub.add_parser(
         "missions", help="fly N random missions closed-loop in the simulator",

@@ -107,27 +107,69 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
                  on_airborne: Callable[[], None] | None = None) -> FlightReport:
     """Connect, check, take off, fly ``route`` and land at its end. Returns the report of a
     flight that landed at the goal; raises a GroundstationError (after landing) otherwise."""
-    loop = asyncio.get_running_loop()
     wall0 = time.monotonic()
     goal = route.legs[-1].end
     start = route.legs[0].start
     heading = math.degrees(math.atan2(route.legs[0].end.xy[1] - start.xy[1],
                                       route.legs[0].end.xy[0] - start.xy[0]))
     limit_s = limit_s if limit_s is not None else time_limit(route, config.cruise)
+
+    async def body(distances, tasks, sup, t_takeoff):
+        return await _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
+                             progress, t_takeoff, limit_s, model.name)
+
+    async def landed(report: FlightReport, flight_s: float) -> FlightReport:
+        report.flight_s = flight_s
+        report.wall_s = time.monotonic() - wall0
+        final = await _settled_pose(drone)
+        report.final = final
+        report.miss_m = math.dist((final.x, final.y), goal.xy) if final else math.inf
+        report.landed_at_goal = report.miss_m <= 0.5
+        progress(f"landed {report.miss_m:.2f} m from {goal.id} after {report.flight_s:.1f} s "
+                 f"of flight ({report.path_m:.1f} m flown for a {report.route_m:.1f} m route)")
+        if not report.landed_at_goal:
+            raise NotAtGoalError(f"landed {report.miss_m:.2f} m from {goal.id}, more than "
+                                 f"the 0.5 m allowed: the position estimate drifted")
+        return report
+
+    return await airborne(drone, uri, camera, model, m, (start.xy[0], start.xy[1], heading),
+                          f"{start.id} ({start.xy[0]:.1f}, {start.xy[1]:.1f})", body, landed,
+                          progress=progress, safety=safety, connect_timeout=connect_timeout,
+                          explain_crash=explain_crash, on_airborne=on_airborne,
+                          goal=(goal.id, goal.xy))
+
+
+async def airborne(drone: Drone, uri: str, camera: FrameSource, model: ObstacleModel,
+                   m: CorridorMap, start: tuple[float, float, float], where: str, body, landed,
+                   *, progress: Callable[[str], None] = print,
+                   safety: SafetyConfig = SafetyConfig(), connect_timeout: float = 5.0,
+                   explain_crash: Callable[[], str] | None = None,
+                   on_airborne: Callable[[], None] | None = None,
+                   goal: tuple[str, tuple[float, float]] | None = None,
+                   extra_tasks=()):
+    """The frame of every flight: connect, pre-flight checks (estimator reset at ``start`` =
+    (x, y, heading°)), camera and obstacle perception, arm, take off to the map's cruise
+    height; then ``await body(distances, tasks, supervisor, t_takeoff)``, land, and
+    ``await landed(result, flight_s)``. A safety trip in ``body`` is answered (hold, land,
+    reconnect, stop) before its one-line error is raised; anything else lands the drone.
+    ``extra_tasks``: coroutine factories started with perception (their death ends the
+    flight like perception's)."""
+    loop = asyncio.get_running_loop()
     sup = Supervisor(safety, m)
     tasks: list[asyncio.Task] = []
     with land_on_signals(sup, drone):
         progress(f"connecting to {uri} …")
         await drone.connect(uri, timeout=connect_timeout)
         try:
-            status = await drone.preflight(start=(start.xy[0], start.xy[1], heading))
+            status = await drone.preflight(start=start)
             progress(f"pre-flight ok: battery {status.vbat:.2f} V, Flow deck, estimator reset at "
-                     f"{start.id} ({start.xy[0]:.1f}, {start.xy[1]:.1f}) facing {heading:.0f}°; "
-                     f"flying in {drone.mode} mode")
+                     f"{where} facing {start[2]:.0f}°; flying in {drone.mode} mode")
             await camera.start()
             distances: Latest[WindowDistances] = Latest("distances")
             tasks.append(asyncio.create_task(
                 run_obstacle_perception(camera.frames, model, distances), name="perception"))
+            for name, factory in extra_tasks:
+                tasks.append(asyncio.create_task(factory(), name=name))
             await drone.arm()
             progress(f"taking off to {m.cruise_height:.1f} m")
             t_takeoff = loop.time()
@@ -135,28 +177,16 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
             if on_airborne:
                 on_airborne()
             try:
-                report = await _follow(drone, camera, distances, tasks, m, route, config,
-                                       zones, sup, progress, t_takeoff, limit_s, model.name)
+                result = await body(distances, tasks, sup, t_takeoff)
             except Trip as trip:
-                outcome = await _respond(trip, drone, uri, m, route, sup, progress,
+                outcome = await _respond(trip, drone, uri, goal, sup, progress,
                                          connect_timeout, explain_crash)
                 err = trip.error(f"{trip.what}: {outcome}")
                 if trip.exit_code is not None:
                     err.exit_code = trip.exit_code
                 raise err from None
             await drone.land()
-            report.flight_s = loop.time() - t_takeoff
-            report.wall_s = time.monotonic() - wall0
-            final = await _settled_pose(drone)
-            report.final = final
-            report.miss_m = math.dist((final.x, final.y), goal.xy) if final else math.inf
-            report.landed_at_goal = report.miss_m <= 0.5
-            progress(f"landed {report.miss_m:.2f} m from {goal.id} after {report.flight_s:.1f} s "
-                     f"of flight ({report.path_m:.1f} m flown for a {report.route_m:.1f} m route)")
-            if not report.landed_at_goal:
-                raise NotAtGoalError(f"landed {report.miss_m:.2f} m from {goal.id}, more than "
-                                     f"the 0.5 m allowed: the position estimate drifted")
-            return report
+            return await landed(result, loop.time() - t_takeoff)
         except BaseException as exc:
             for task in tasks:
                 task.cancel()
@@ -174,6 +204,16 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
                 await drone.disconnect()
 
 
+def check_tasks(tasks) -> None:
+    """A dead helper task ends the flight with its error."""
+    for task in tasks:
+        if task.done():
+            exc = task.exception()
+            what = str(exc) if exc else f"{task.get_name()} stopped"
+            raise Trip(PerceptionError if task.get_name() in ("perception", "people")
+                       else GroundstationError, what, LAND)
+
+
 async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup, progress,
                   t_takeoff, limit_s, source) -> FlightReport:
     loop = asyncio.get_running_loop()
@@ -186,12 +226,7 @@ async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
     checked = 0
     while True:
         now = loop.time()
-        for task in tasks:  # a dead helper task ends the flight with its error
-            if task.done():
-                exc = task.exception()
-                what = str(exc) if exc else f"{task.get_name()} stopped"
-                raise Trip(PerceptionError if task.get_name() == "perception" else
-                           GroundstationError, what, LAND)
+        check_tasks(tasks)
         pose, status, d = tm.pose_channel.value, tm.status_channel.value, distances.value
         if d is not None and distances.version != checked:
             checked = distances.version
@@ -227,10 +262,10 @@ async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
         await asyncio.sleep(max(0.0, next_tick - loop.time()))
 
 
-async def _respond(trip: Trip, drone: Drone, uri: str, m: CorridorMap, route: Route,
-                   sup: Supervisor, progress, connect_timeout, explain_crash) -> str:
-    """Do what the trip calls for; returns what the drone did, for the one-line error."""
-    goal = route.legs[-1].end
+async def _respond(trip: Trip, drone: Drone, uri: str, goal, sup: Supervisor, progress,
+                   connect_timeout, explain_crash) -> str:
+    """Do what the trip calls for; returns what the drone did, for the one-line error.
+    ``goal``: (name, (x, y)) of a flight's goal, or None."""
 
     def where() -> str:
         p = drone.telemetry.pose_channel.value
@@ -238,9 +273,9 @@ async def _respond(trip: Trip, drone: Drone, uri: str, m: CorridorMap, route: Ro
 
     def short() -> str:
         p = drone.telemetry.pose_channel.value
-        if p is None:
+        if p is None or goal is None:
             return ""
-        return f", {math.dist((p.x, p.y), goal.xy):.1f} m from {goal.id}"
+        return f", {math.dist((p.x, p.y), goal[1]):.1f} m from {goal[0]}"
 
     if trip.action == DOWN:
         why = explain_crash() if explain_crash else ""

@@ -84,6 +84,7 @@ class Frame:
     seq: int  # the source's frame counter (gaps are dropped frames)
     source: str
     truth: "WindowDistances | None" = None  # the simulator's exact labels; never on real frames
+    people: tuple = ()  # the simulator's exact person views (sim.world.PersonView); never real
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,3 +99,17 @@ class WindowDistances:
 
     def as_tuple(self) -> tuple[float, float, float]:
         return self.left, self.centre, self.right
+
+
+@dataclass(frozen=True, slots=True)
+class PersonTrack:
+    """The followed person as the camera saw them in the frame captured at ``t``."""
+    t: float
+    id: int  # the tracker's identity
+    box: tuple[float, float, float, float]  # x0, y0, x1, y1 pixels
+    seen: bool  # detected in this frame (False: the tracker's prediction)
+    range_m: float | None  # from the box height; None when the box is cut by the picture
+    bearing: float  # rad, right of the camera's axis
+    heading: float | None  # rad, walking direction relative to the camera (E 0, N pi/2)
+    source: str = ""
+    cut_below: bool = False  # the box reaches the bottom of the picture (feet not seen)

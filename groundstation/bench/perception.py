@@ -12,6 +12,7 @@ from . import rate
 from ..perception.nsidora import INPUT_HW, FrameDistances, NSIDORNet, TwoStreamNet, flow_input
 
 SHIPPED = Path(__file__).resolve().parent.parent.parent / "models" / "nsidora.pt"
+SHIPPED_HEADING = SHIPPED.with_name("heading.pt")
 BACKENDS = ("openvino", "onnx", "torch")
 
 
@@ -44,7 +45,40 @@ def run(seconds: float = 3.0, threads: int = 1) -> dict:
         result[f"{name}_fps"] = result[f"{name}_{best}_fps"]
         result[f"{name}_runtime"] = result[f"{name}_{best}_runtime"]
     result["speedup"] = result["nsidora_fps"] / result["two_stream_fps"]
+    _heading(result, seconds, threads, rng)
     return result
+
+
+def _heading(result: dict, seconds: float, threads: int, rng) -> None:
+    """The heading network on a person's box in a frame (crop, resize, network, bearing), and
+    the HOG detector on a frame, as the follow flight runs them."""
+    from ..perception import checkpoint
+    from ..perception.heading import HeadingEstimator, HeadingNet
+    from ..perception.people import HogDetector
+    path = SHIPPED_HEADING
+    if not path.exists():  # speed only: an untrained network of the shipped shape
+        import tempfile
+        path = Path(tempfile.mkdtemp()) / "heading.pt"
+        checkpoint.save(path, "heading", HeadingNet("mobile", "vanilla", 64),
+                        {"extractor": "mobile", "estimator": "vanilla", "size": 64})
+        result["heading_weights"] = "untrained weights (speed only)"
+    else:
+        result["heading_weights"] = path.name
+    frame = rng.integers(0, 255, (*INPUT_HW, 3), dtype=np.uint8)
+    box = (100.0, 30.0, 140.0, 140.0)
+    for backend in BACKENDS:
+        try:
+            est = HeadingEstimator(path, backend, threads)
+        except ImportError:
+            continue
+        result[f"heading_{backend}_fps"] = rate(lambda n: est(frame, box, 128.0), seconds)
+        result[f"heading_{backend}_runtime"] = est.backend
+    best = max((b for b in BACKENDS if f"heading_{b}_fps" in result),
+               key=lambda b: result[f"heading_{b}_fps"])
+    result["heading_fps"] = result[f"heading_{best}_fps"]
+    result["heading_runtime"] = result[f"heading_{best}_runtime"]
+    hog = HogDetector()
+    result["hog_detector_fps"] = rate(lambda n: hog(frame), seconds, warmup=2)
 
 
 def format_table(r: dict) -> str:
@@ -57,4 +91,9 @@ def format_table(r: dict) -> str:
                              f"{r[f'{name}_{b}_fps']:8.0f}")
     lines.append(f"  {'optical flow alone (Farnebäck)':44s} {r['optical_flow_fps']:8.0f}")
     lines.append(f"  {'NSIDORA / two-stream (best of each)':44s} {r['speedup']:8.1f}×")
+    for b in BACKENDS:
+        if f"heading_{b}_fps" in r:
+            lines.append(f"  {'heading (' + r['heading_weights'] + '), ' + r[f'heading_{b}_runtime']:44s} "
+                         f"{r[f'heading_{b}_fps']:8.0f}")
+    lines.append(f"  {'HOG people detector (3 passes, 256×160)':44s} {r['hog_detector_fps']:8.0f}")
     return "\n".join(lines)

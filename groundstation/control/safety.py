@@ -155,8 +155,9 @@ class Supervisor:
             if (vbat < cfg.battery_low_v or st.pm_state == 3) and not self.low_battery:
                 self.low_battery = True
                 if o.goal_m > cfg.low_battery_finish_m:
-                    raise Trip(BatteryError, f"battery low ({vbat:.2f} V), {o.goal_m:.1f} m "
-                               f"from the goal", LAND)
+                    raise Trip(BatteryError, f"battery low ({vbat:.2f} V)" + (
+                        f", {o.goal_m:.1f} m from the goal" if math.isfinite(o.goal_m) else ""),
+                        LAND)
         if o.pose is not None and not self.map.is_free(o.pose.x, o.pose.y,
                                                        margin=-cfg.geofence_margin_m):
             raise Trip(GeofenceError, f"position estimate ({o.pose.x:.2f}, {o.pose.y:.2f}) is "

@@ -52,7 +52,8 @@ def save(path: str | Path, arch: str, model: torch.nn.Module, config: dict,
 def load(path: str | Path, expect: str | None = None) -> tuple[torch.nn.Module, dict]:
     """The model (eval mode) and the checkpoint dict, or a CheckpointError saying what is wrong
     with the file and what to do."""
-    importlib.import_module(".nsidora", __package__)  # registers the architectures that ship
+    for module in (".nsidora", ".heading"):  # registers the architectures that ship
+        importlib.import_module(module, __package__)
 
     path = Path(path)
     if not path.is_file():

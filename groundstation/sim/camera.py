@@ -66,7 +66,7 @@ class SimCamera(FrameSource):
     """Renders ``world`` from the true pose of ``sim`` every 1/``fps`` s of loop time."""
 
     def __init__(self, world, sim, *, fps: float = 15.0, artefacts: Artefacts = Artefacts(),
-                 seed: int = 0):
+                 seed: int = 0, people_truth: bool = False):
         self.name = "sim-fpv"
         super().__init__()
         self.world, self.sim, self.fps = world, sim, fps
@@ -76,6 +76,8 @@ class SimCamera(FrameSource):
         self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="render")
         self.render_s: list[float] = []  # wall time per frame (render + artefacts)
         self.fault: str | None = None  # injected: "freeze", "black" or "disconnect"
+        self.people_truth = people_truth  # attach the exact person views (the oracle detector)
+        self._people: tuple = ()
 
     async def start(self) -> None:
         self._task = asyncio.create_task(self._run(), name="sim-camera")
@@ -93,6 +95,8 @@ class SimCamera(FrameSource):
         rgb = self.world.render(b.x, b.y, b.z, b.yaw, pitch, roll)
         image = self.artefacts.apply(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), self.rng)
         left, centre, right = self.world.window_distances(b.x, b.y, b.z, b.yaw)
+        if self.people_truth:
+            self._people = tuple(self.world.person_views(b.x, b.y, b.z, b.yaw, pitch, roll))
         return image, WindowDistances(t, left, centre, right, "simulator"), \
             time.perf_counter() - started
 
@@ -115,7 +119,8 @@ class SimCamera(FrameSource):
             self.count += 1
             self._note_picture(t, image)
             self.frames.publish(Frame(t, image, self.count, self.name,
-                                      WindowDistances(t, *truth.as_tuple(), "simulator")))
+                                      WindowDistances(t, *truth.as_tuple(), "simulator"),
+                                      self._people))
             due += period
             await asyncio.sleep(max(0.0, due - loop.time()))
 

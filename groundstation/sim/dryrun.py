@@ -95,6 +95,17 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
             recorder.cancel()
             injector.stop()
 
+    report, error = _simulate(flight, sim, uri, realtime)
+    goal = route.legs[-1].end
+    miss = math.dist((sim.body.x, sim.body.y), goal.xy)
+    return DryRunResult(report, error, miss, sim.crashed, sim.crash_reason, trajectory,
+                        clearance[0], list(sim.events), sim.t, time.monotonic() - wall0,
+                        sim.truth())
+
+
+def _simulate(flight, sim: SimCrazyflie, uri: str, realtime: bool):
+    """Run the ``flight`` coroutine function on the lockstep clock (or in real time):
+    (its result or None, its GroundstationError or None)."""
     report, error = None, None
     try:
         if realtime:
@@ -107,8 +118,117 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
     finally:
         sim.stop_realtime()
         unregister(uri)
-    goal = route.legs[-1].end
-    miss = math.dist((sim.body.x, sim.body.y), goal.xy)
-    return DryRunResult(report, error, miss, sim.crashed, sim.crash_reason, trajectory,
-                        clearance[0], list(sim.events), sim.t, time.monotonic() - wall0,
-                        sim.truth())
+    return report, error
+
+
+@dataclass
+class FollowRunResult:
+    report: object  # following.FollowReport | None
+    error: GroundstationError | None
+    in_view: float  # share of the walk the person was in the camera's view (truth)
+    distance_error_m: float  # mean |true distance − set distance| while in view
+    collisions: int
+    crash_reason: str
+    walk_m: float
+    trajectory: list[tuple[float, float, float, float, float]] = field(default_factory=list)
+    # t, drone x, y, person x, y (truth)
+    sim_time_s: float = 0.0
+    wall_s: float = 0.0
+
+
+def follow_walk(m: CorridorMap, rng, legs: int = 4, lead_m: float = 2.2, min_m: float = 8.0):
+    """A walk with at least one turn along the corridors, ``min_m`` or longer, for a follow
+    dry run: (path, drone start (x, y, heading°)). The drone starts at a corridor end, facing
+    along the walk; the person ``lead_m`` ahead of it."""
+    from ..training.heading_data import random_walk
+    for _ in range(200):
+        path = [tuple(p) for p in random_walk(m, rng, legs)]
+        for i in range(2, len(path)):  # a dead end turns the walk back: it ends there
+            if path[i] == path[i - 2]:
+                path = path[:i]
+                break
+        first = math.dist(path[0], path[1])
+        length = sum(math.dist(a, b) for a, b in zip(path, path[1:])) - lead_m
+        if first < lead_m + 0.5 or length < min_m or len(path) < 3:
+            continue
+        (x0, y0), (x1, y1) = path[0], path[1]
+        u = ((x1 - x0) / first, (y1 - y0) / first)
+        walk = [(x0 + u[0] * lead_m, y0 + u[1] * lead_m)] + path[1:]
+        return walk, (x0, y0, math.degrees(math.atan2(u[1], u[0])))
+    raise GroundstationError(f"{m.source}: found no corridor long enough for a follow walk")
+
+
+def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1.0,
+                   distance: float = 2.0, detector: str = "hog", heading_model=None,
+                   model: ObstacleModel | None = None, feed_forward: bool = True,
+                   progress: Callable[[str], None] = print, fps: float = 15.0,
+                   artefacts: Artefacts = Artefacts(), extra_people: bool = True,
+                   realtime: bool = False, start_after: float = 4.0) -> FollowRunResult:
+    """Follow a simulated person walking ``walk`` ((path, start) from :func:`follow_walk`,
+    generated from ``seed`` if None) with the real follow flight. ``detector``: "hog",
+    "oracle" (the exact boxes) or an ONNX file; ``heading_model``: a checkpoint path or
+    None (no heading: no feed-forward)."""
+    import time
+
+    import numpy as np
+
+    from ..control.follow import FollowConfig
+    from ..following import follow_person
+    from ..perception.heading import HeadingEstimator
+    from ..perception.people import HogDetector, OnnxDetector, OracleDetector, PersonPerception
+
+    wall0 = time.monotonic()
+    rng = np.random.default_rng([seed, 23])
+    path, start = walk if walk is not None else follow_walk(m, rng)
+    others = [(p.path, p.speed) for p in m.people] if extra_people else []
+    world = MapWorld(m, seed, people=[(path, speed)] + others)
+    person = world.walkers[0]
+    person.wait_until = start_after
+    person.travelled = person.offset = 0.0  # from the walk's start, not a random point
+    world.drone_starts_at(start[0], start[1])
+    sim = SimCrazyflie(seed, start=(start[0], start[1], 0.0, start[2]), world=world,
+                       name=f"follow-{seed}")
+    uri = register(sim, f"follow-{seed}")
+    cam = SimCamera(world, sim, fps=fps, artefacts=artefacts, seed=seed,
+                    people_truth=detector == "oracle")
+    det = OracleDetector() if detector == "oracle" else HogDetector() if detector == "hog" \
+        else OnnxDetector(detector)
+    est = HeadingEstimator(heading_model) if heading_model else None
+    people = PersonPerception(det, est, world.camera.focal_px)
+    walk_s = person.length / speed
+    duration = start_after + walk_s + 2.0
+    trajectory, in_view, errors = [], [], []
+
+    async def flight():
+        loop = asyncio.get_running_loop()
+
+        async def record():
+            while True:
+                b = sim.body
+                px, py, _ = world.people_states()[0]
+                t = loop.time()
+                trajectory.append((round(t, 3), b.x, b.y, px, py))
+                if start_after <= t <= start_after + walk_s:
+                    views = [v for v in world.person_views(b.x, b.y, b.z, b.yaw) if v.index == 0]
+                    seen = bool(views and views[0].visible and b.z > 0.3)
+                    in_view.append(seen)
+                    if seen:
+                        errors.append(abs(math.dist((b.x, b.y), (px, py)) - distance))
+                await asyncio.sleep(0.1)
+
+        recorder = asyncio.create_task(record())
+        try:
+            return await follow_person(
+                Drone(mode="onboard"), uri, cam, model or OracleDistances(), people, m, start,
+                duration=duration, config=FollowConfig(distance=distance,
+                                                       feed_forward=feed_forward),
+                progress=progress, explain_crash=lambda: f"simulator: {sim.crash_reason}"
+                if sim.crash_reason else "")
+        finally:
+            recorder.cancel()
+
+    report, error = _simulate(flight, sim, uri, realtime)
+    return FollowRunResult(report, error, float(np.mean(in_view)) if in_view else 0.0,
+                           float(np.mean(errors)) if errors else math.inf, int(sim.crashed),
+                           sim.crash_reason, person.length, trajectory, sim.t,
+                           time.monotonic() - wall0)

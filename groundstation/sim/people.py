@@ -28,6 +28,8 @@ class Appearance:
     shirt: tuple[float, float, float]
     trousers: tuple[float, float, float]
     shoes: tuple[float, float, float]
+    front: tuple[float, float, float] | None = None  # a print or zip on the shirt's front
+    backpack: tuple[float, float, float] | None = None
 
     @classmethod
     def random(cls, rng: np.random.Generator) -> "Appearance":
@@ -36,9 +38,15 @@ class Appearance:
         hair = tuple(float(v) for v in rng.choice(
             [(0.08, 0.05, 0.03), (0.3, 0.18, 0.08), (0.65, 0.5, 0.25), (0.5, 0.5, 0.5),
              (0.15, 0.1, 0.1)]) * rng.uniform(0.8, 1.2))
-        return cls(float(rng.uniform(1.55, 1.95)), float(rng.uniform(0.17, 0.23)), skin, hair,
-                   tuple(rng.uniform(0.05, 0.95, 3)), tuple(rng.uniform(0.05, 0.6, 3)),
-                   tuple(rng.uniform(0.02, 0.4, 3)))
+        height, shoulders = float(rng.uniform(1.55, 1.95)), float(rng.uniform(0.17, 0.23))
+        shirt, trousers = tuple(rng.uniform(0.05, 0.95, 3)), tuple(rng.uniform(0.05, 0.6, 3))
+        shoes = tuple(rng.uniform(0.02, 0.4, 3))
+        # The extras come from their own stream, seeded by what was drawn: worlds made
+        # before them keep their people.
+        extra = np.random.default_rng(int(height * 1e6) ^ int(shoulders * 1e9))
+        front = tuple(extra.uniform(0.05, 0.95, 3)) if extra.random() < 0.6 else None
+        backpack = tuple(extra.uniform(0.05, 0.5, 3)) if extra.random() < 0.3 else None
+        return cls(height, shoulders, skin, hair, shirt, trousers, shoes, front, backpack)
 
 
 class Walker:
@@ -57,6 +65,7 @@ class Walker:
         self.offset = phase * 2 * self.length  # where on the (there and back) walk it starts
         self.travelled = self.offset
         self.aside = 0.0  # m to the left of the path (making way for the drone)
+        self.wait_until = 0.0  # s: stands still before this time (a walk that starts later)
         self.waited = 0.0  # s spent waiting for the drone to make way
 
     def state(self, t: float) -> tuple[float, float, float, float]:
@@ -122,10 +131,23 @@ def figure_xml(parent: ET.Element, name: str, look: Appearance) -> None:
     geom(root, type="ellipsoid", size=f"{0.09 * s:.3f} {0.108 * s:.3f} {0.1 * s:.3f}",
          pos=f"{-0.03 * s:.3f} 0 {head_z + 0.02 * s:.3f}", rgba=_rgba(look.hair))
     for side, dy in (("l", 0.035), ("r", -0.035)):
-        geom(root, type="sphere", size="0.014", pos=f"{0.095 * s:.3f} {dy * s:.3f} {head_z + 0.02:.3f}",
+        geom(root, type="sphere", size="0.018", pos=f"{0.09 * s:.3f} {dy * s:.3f} {head_z + 0.02:.3f}",
              rgba="0.05 0.05 0.08 1")
-    geom(root, type="box", size="0.02 0.012 0.02", pos=f"{0.105 * s:.3f} 0 {head_z - 0.01:.3f}",
-         rgba=_rgba(tuple(0.9 * c for c in look.skin)))
+    geom(root, type="box", size="0.025 0.014 0.022", pos=f"{0.105 * s:.3f} 0 {head_z - 0.01:.3f}",
+         rgba=_rgba(tuple(0.85 * c for c in look.skin)))
+    geom(root, type="box", size="0.01 0.03 0.008", pos=f"{0.093 * s:.3f} 0 {head_z - 0.055 * s:.3f}",
+         rgba="0.45 0.12 0.12 1")  # mouth
+    # The front of a person differs from the back: a neckline, often a print or zip; some
+    # carry a backpack.
+    top = (hip_z + shoulder_z) / 2 + 0.02 + 0.27 * s
+    geom(root, type="box", size="0.004 0.06 0.05", pos=f"0.11 0 {top - 0.05:.3f}",
+         rgba=_rgba(look.skin))
+    if look.front is not None:
+        geom(root, type="box", size=f"0.004 {look.shoulders * 0.45:.3f} {0.09 * s:.3f}",
+             pos=f"0.11 0 {top - 0.22 * s:.3f}", rgba=_rgba(look.front))
+    if look.backpack is not None:
+        geom(root, type="box", size=f"0.07 {look.shoulders * 0.75:.3f} {0.2 * s:.3f}",
+             pos=f"-0.17 0 {top - 0.22 * s:.3f}", rgba=_rgba(look.backpack))
     for side, sign in (("l", 1), ("r", -1)):
         thigh = ET.SubElement(root, "body", name=f"{name}_thigh_{side}",
                               pos=f"0 {sign * 0.1 * s:.3f} {hip_z:.3f}")

@@ -44,6 +44,17 @@ SEEN_BY_RAYS = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)
 
 
 @dataclass(frozen=True)
+class PersonView:
+    """A person as the camera sees them (the simulator's truth)."""
+    index: int
+    box: tuple[float, float, float, float]  # x0, y0, x1, y1 pixels
+    distance: float  # m, camera to the person's axis, on the ground
+    heading: float  # rad, world frame, the way they walk
+    visible: bool  # line of sight to the chest is clear
+    xy: tuple[float, float]
+
+
+@dataclass(frozen=True)
 class CameraSpec:
     """The FPV camera: image size, horizontal field of view, mount (tilt up, metres forward)."""
     width: int = 256
@@ -57,6 +68,11 @@ class CameraSpec:
     def fovy_deg(self) -> float:
         half = math.radians(self.hfov_deg) / 2
         return math.degrees(2 * math.atan(math.tan(half) * self.height / self.width))
+
+    @property
+    def focal_px(self) -> float:
+        """Focal length in pixels (square pixels: the same both ways)."""
+        return (self.width / 2) / math.tan(math.radians(self.hfov_deg) / 2)
 
     def column_angles(self, step: int = 2) -> np.ndarray:
         """Horizontal angle (rad, left positive) of the ray through every ``step``-th pixel
@@ -186,6 +202,7 @@ class MapWorld:
         self.t = 0.0
         self.drone_xyz: tuple[float, float, float] | None = None  # where the drone last was
         self._angles = camera.column_angles()
+        self._person_geoms = [self._geoms_of(f"person{i}") for i in range(len(self.walkers))]
         self.advance_to(0.0)
 
     # -------------------------------------------------------------- building
@@ -331,7 +348,9 @@ class MapWorld:
                 if abs(new) < abs(w.aside) or self.map.is_free(x + nx * new, y + ny * new,
                                                                margin=0.3):
                     w.aside = new
-                if not (0.0 < along < WAIT_AHEAD and abs(rel) < WAIT_ASIDE):
+                if t < w.wait_until:
+                    pass
+                elif not (0.0 < along < WAIT_AHEAD and abs(rel) < WAIT_ASIDE):
                     w.travelled += w.speed * dt
                     w.waited = 0.0
                 else:
@@ -455,6 +474,58 @@ class MapWorld:
                 float(dist[n // 2:].min()))
 
     # -------------------------------------------------------------- the camera
+    def _geoms_of(self, prefix: str) -> np.ndarray:
+        m = self.model
+        bodies = [b for b in range(m.nbody) if m.body(b).name == prefix
+                  or m.body(b).name.startswith(prefix + "_")]
+        return np.flatnonzero(np.isin(m.geom_bodyid, bodies))
+
+    def person_views(self, x: float, y: float, z: float, yaw_deg: float, pitch_deg: float = 0.0,
+                     roll_deg: float = 0.0) -> list["PersonView"]:
+        """Every person in the FPV camera's view from that pose: the exact bounding box of
+        their body in pixels (the corners of each body part's box, projected; clipped to the
+        image), their distance, walking direction, and whether the line of sight to their
+        chest is clear. The truth behind the dataset's labels and the oracle detector."""
+        cam = self.camera
+        f, W, H = cam.focal_px, cam.width, cam.height
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        out = []
+        with self._lock:
+            self._place_drone(x, y, z, math.radians(yaw_deg), math.radians(pitch_deg),
+                              math.radians(roll_deg))
+            mujoco.mj_camlight(self.model, self.data)
+            cid = self.model.camera("fpv").id
+            cpos = self.data.cam_xpos[cid].copy()
+            R = self.data.cam_xmat[cid].reshape(3, 3)  # columns: camera x (right), y (up), z (back)
+            states = self.people_states()
+            for i, geoms in enumerate(self._person_geoms):
+                aabb = self.model.geom_aabb[geoms]  # local centre (3) and half sizes (3)
+                local = aabb[:, None, :3] + signs[None] * aabb[:, None, 3:]
+                rot = self.data.geom_xmat[geoms].reshape(-1, 3, 3)
+                world = np.einsum("gij,gkj->gki", rot, local) + self.data.geom_xpos[geoms][:, None]
+                cam_pts = (world.reshape(-1, 3) - cpos) @ R
+                depth = -cam_pts[:, 2]
+                if (depth > 0.05).sum() < len(depth) * 0.5:
+                    continue  # behind the camera
+                cam_pts, depth = cam_pts[depth > 0.05], depth[depth > 0.05]
+                u = W / 2 + f * cam_pts[:, 0] / depth
+                v = H / 2 - f * cam_pts[:, 1] / depth
+                box = (max(0.0, u.min()), max(0.0, v.min()), min(float(W), u.max()),
+                       min(float(H), v.max()))
+                if box[2] - box[0] < 2 or box[3] - box[1] < 2:
+                    continue  # outside the picture
+                px, py, heading = states[i]
+                chest = np.array([px, py, 0.75 * self.walkers[i].look.height])
+                ray = chest - cpos
+                dist = float(np.linalg.norm(ray))
+                geomid = np.zeros(1, np.int32)
+                hit = mujoco.mj_ray(self.model, self.data, cpos, ray / dist, None, 1,
+                                    self._drone_body, geomid)
+                visible = hit < 0 or int(geomid[0]) in geoms or hit >= dist - 0.3
+                out.append(PersonView(i, box, math.hypot(px - cpos[0], py - cpos[1]), heading,
+                                      bool(visible), (px, py)))
+        return out
+
     def render(self, x: float, y: float, z: float, yaw_deg: float, pitch_deg: float = 0.0,
                roll_deg: float = 0.0) -> np.ndarray:
         """The FPV camera's view from that pose: H×W×3 uint8 RGB. Each thread gets its own

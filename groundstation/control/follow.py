@@ -1,0 +1,187 @@
+"""The person follower: body-frame hover setpoints (vx forward, vy left, yaw rate) that keep
+the tracked person in view and a set distance ahead, one call per control tick.
+
+How, and why:
+- Where the person walked is kept as a *trail* of map-frame points (the drone's position
+  estimate plus the person's range — from the box height — and bearing). The drone flies
+  along the trail, not straight at the person: round a corner the straight line goes
+  through the wall; the trail goes where the person could walk.
+- Speed along the trail closes the error between the trail length (drone → person) and the
+  set distance, plus, with ``feed_forward``, the person's own velocity: their walking speed
+  (from how their position moved, smoothed) along the walking direction the heading network
+  reads from the crop. A person who turns towards the drone slows it at once, before the
+  range has shrunk; one walking away is followed without the steady lag a proportional loop
+  alone keeps (speed / gain: 1.4 m at 1.1 m/s).
+- Yaw turns the camera onto the person (proportional to the box's bearing).
+- Obstacles: anything in a window nearer than the person is an obstacle; in the danger zone
+  forward motion stops and the drone slides away from the nearer side.
+- Backwards (a person walking at the drone) is limited to ``back_max``: the camera does not
+  see behind; people step aside for a hovering drone.
+- Lost (no detection for ``lost_after_s``): fly on along the trail to where the person was
+  last seen, then hover and yaw toward the side they left by; ``land_after_s`` after the
+  last sighting the follow flight lands.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..types import PersonTrack, Pose, WindowDistances
+from .route import wrap
+
+FOLLOWING, SEARCHING, TRAILING = "following", "searching", "trailing"
+
+
+@dataclass(frozen=True)
+class FollowConfig:
+    distance: float = 2.0  # m kept to the person (along the trail)
+    range_gain: float = 0.8  # m/s per metre of distance error
+    yaw_gain: float = 2.5  # deg/s per degree of bearing
+    yaw_rate_max: float = 120.0  # deg/s
+    speed_max: float = 1.3  # m/s
+    back_max: float = 0.4  # m/s backwards
+    feed_forward: bool = True  # add the person's velocity along their heading
+    walk_max: float = 1.8  # m/s, the most a walking speed estimate is believed
+    speed_tau: float = 0.6  # s, smoothing of the person's velocity
+    range_smoothing: float = 0.4  # of each new range reading taken
+    crumb_m: float = 0.25  # m between trail points
+    reached_m: float = 0.35  # m: a trail point this near is passed
+    lost_after_s: float = 0.6  # s without a detection: trailing, then searching
+    land_after_s: float = 15.0  # s without a detection: land
+    search_rate: float = 40.0  # deg/s
+    danger: float = 0.5  # m, a window this near (and nearer than the person) stops forward motion
+    side_push: float = 0.4  # m/s away from a near side
+
+
+@dataclass(frozen=True, slots=True)
+class FollowCommand:
+    vx: float
+    vy: float
+    yaw_rate: float
+    state: str
+    range_m: float | None  # straight-line range to the person, last known
+    lost_s: float  # how long the person has been out of sight
+    feed_forward: float  # m/s of the speed that came from the heading
+
+
+class PersonFollower:
+    def __init__(self, config: FollowConfig = FollowConfig()):
+        self.cfg = config
+        self.range: float | None = None
+        self.trail: list[tuple[float, float]] = []  # map frame, oldest first; last = the person
+        self._last_bearing = 0.0
+        self._seen_t: float | None = None
+        self._pos: tuple[float, float, float] | None = None  # t, x, y of the person
+        self._vel = (0.0, 0.0)
+
+    # ------------------------------------------------------------ what was seen
+    def _observe(self, pose: Pose, tr: PersonTrack) -> None:
+        if not tr.seen:
+            return
+        self._seen_t = tr.t
+        self._last_bearing = tr.bearing
+        if tr.range_m is None:
+            if tr.cut_below and self.range is not None:
+                # Feet out of the picture: nearer than where they would show (about the set
+                # distance at cruise height), so never a reason to close in.
+                self.range = min(self.range, self.cfg.distance)
+            return
+        # Box heights are noisy (a detector's box, a stride): the range is smoothed.
+        self.range = tr.range_m if self.range is None else \
+            self.range + self.cfg.range_smoothing * (tr.range_m - self.range)
+        a = math.radians(pose.yaw) - tr.bearing
+        x, y = pose.x + self.range * math.cos(a), pose.y + self.range * math.sin(a)
+        if self._pos is not None and tr.t > self._pos[0]:
+            dt = tr.t - self._pos[0]
+            k = min(1.0, dt / self.cfg.speed_tau)
+            vx, vy = (x - self._pos[1]) / dt, (y - self._pos[2]) / dt
+            self._vel = (self._vel[0] + k * (vx - self._vel[0]),
+                         self._vel[1] + k * (vy - self._vel[1]))
+        self._pos = (tr.t, x, y)
+        if not self.trail or math.dist(self.trail[-1], (x, y)) >= self.cfg.crumb_m:
+            self.trail.append((x, y))
+        else:
+            self.trail[-1] = (x, y)
+
+    def walking_speed(self) -> float:
+        return min(self.cfg.walk_max, math.hypot(*self._vel))
+
+    def _trail_ahead(self, pose: Pose) -> tuple[tuple[float, float] | None, float]:
+        """The next trail point to fly to and the trail's length from the drone to its end."""
+        here = (pose.x, pose.y)
+        # Passed points go; so do points behind a later one the drone is already nearer.
+        while len(self.trail) > 1 and (math.dist(here, self.trail[0]) < self.cfg.reached_m or
+                                       math.dist(here, self.trail[1]) <
+                                       math.dist(self.trail[0], self.trail[1])):
+            self.trail.pop(0)
+        if not self.trail:
+            return None, 0.0
+        length = math.dist(here, self.trail[0]) + sum(
+            math.dist(a, b) for a, b in zip(self.trail, self.trail[1:]))
+        return self.trail[0], length
+
+    # ------------------------------------------------------------ the command
+    def step(self, pose: Pose, track: PersonTrack | None, distances: WindowDistances | None,
+             now: float) -> FollowCommand:
+        cfg = self.cfg
+        if track is not None:
+            self._observe(pose, track)
+        lost = math.inf if self._seen_t is None else now - self._seen_t
+        visible = track is not None and lost <= cfg.lost_after_s
+        yaw = math.radians(pose.yaw)
+        point, length = self._trail_ahead(pose)
+        ff = 0.0
+        if visible:
+            speed = cfg.range_gain * (length - cfg.distance) if point is not None else 0.0
+            if cfg.feed_forward and track.heading is not None and len(self.trail) >= 1:
+                # The person's velocity along the trail's last direction (towards them):
+                # walking away adds speed, walking at the drone takes it off.
+                walk = track.heading + yaw - math.pi / 2  # camera-relative → map frame
+                end = self.trail[-1]
+                ref = self.trail[-2] if len(self.trail) >= 2 else (pose.x, pose.y)
+                d = math.dist(ref, end)
+                if d > 1e-6:
+                    ux, uy = (end[0] - ref[0]) / d, (end[1] - ref[1]) / d
+                    ff = self.walking_speed() * (math.cos(walk) * ux + math.sin(walk) * uy)
+                    speed += ff
+            bearing = track.bearing
+            yaw_rate = -cfg.yaw_gain * math.degrees(bearing)
+            state = FOLLOWING
+        else:
+            # On at the person's walking pace (they go on walking), never faster than the
+            # trail's length calls for.
+            speed = min(cfg.range_gain * length, max(0.3, self.walking_speed())) \
+                if point is not None and length > cfg.reached_m else 0.0
+            if point is not None and speed > 0:
+                state = TRAILING  # on to where they were last seen, facing the way
+                bearing = -wrap(math.atan2(point[1] - pose.y, point[0] - pose.x) - yaw)
+                yaw_rate = -cfg.yaw_gain * math.degrees(bearing)
+            else:
+                state = SEARCHING
+                self._vel = (0.0, 0.0)
+                yaw_rate = (-1.0 if self._last_bearing > 0 else 1.0) * cfg.search_rate
+                speed = 0.0
+        speed = max(-cfg.back_max, min(cfg.speed_max, speed))
+        # Along the trail (backwards: straight away from the person).
+        if point is not None and speed > 0:
+            direction = math.atan2(point[1] - pose.y, point[0] - pose.x)
+        elif speed < 0 and self.trail:
+            end = self.trail[-1]
+            direction = math.atan2(end[1] - pose.y, end[0] - pose.x)
+        else:
+            direction, speed = yaw, 0.0
+        rel = wrap(direction - yaw)
+        vx, vy = speed * math.cos(rel), speed * math.sin(rel)
+        if abs(math.degrees(rel)) > 60 and speed > 0:  # turn towards the way first
+            vx, vy = vx * 0.3, vy * 0.3
+        if distances is not None and now - distances.t < 0.5:
+            left, centre, right = distances.as_tuple()
+            person_near = (self.range if self.range is not None else cfg.distance) - 0.6
+            if centre < cfg.danger and centre < person_near:
+                vx = min(vx, 0.0)
+            if left < cfg.danger and left < person_near:
+                vy -= cfg.side_push
+            if right < cfg.danger and right < person_near:
+                vy += cfg.side_push
+        yaw_rate = max(-cfg.yaw_rate_max, min(cfg.yaw_rate_max, yaw_rate))
+        return FollowCommand(vx, vy, yaw_rate, state, self.range, lost, ff)

@@ -1,0 +1,176 @@
+"""Following a person, as asyncio tasks: camera → (obstacle distances, people: detector →
+tracker → heading) → follower → setpoints.
+
+    report = await follow_person(drone, uri, camera, model, people, m, start, duration=60)
+
+The frame of the flight (connect, checks, take-off, safety answers, landing) is the one
+``mission.fly_to`` uses (``mission.airborne``); the people perception runs on its own thread
+on the newest frame, like the obstacle one. The flight ends after ``duration`` seconds (land
+where it is), when the person has been lost for the follower's ``land_after_s`` (land and
+raise), or on a safety trip.
+"""
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+from .camera import FrameSource
+from .channels import Latest
+from .control.follow import FOLLOWING, SEARCHING, TRAILING, FollowConfig, PersonFollower
+from .control.safety import CONTINUE, HOVER, Observed, SafetyConfig
+from .drone import Drone
+from .errors import GroundstationError, PerceptionError
+from .maps import CorridorMap
+from .mission import PROGRESS_EVERY_S, airborne, check_tasks
+from .perception import ObstacleModel
+from .types import PersonTrack
+
+CONTROL_HZ = 20.0
+
+
+class PersonLostError(GroundstationError):
+    exit_code = 5
+
+
+@dataclass
+class FollowReport:
+    flight_s: float = 0.0
+    wall_s: float = 0.0
+    ticks: int = 0
+    in_view_ticks: int = 0  # ticks with a fresh detection of the person
+    range_errors: list[float] = field(default_factory=list)  # |range − distance|, estimated
+    events: list[tuple[float, str]] = field(default_factory=list)
+
+    @property
+    def in_view(self) -> float:
+        return self.in_view_ticks / self.ticks if self.ticks else 0.0
+
+    @property
+    def distance_error_m(self) -> float | None:
+        return sum(self.range_errors) / len(self.range_errors) if self.range_errors else None
+
+
+async def run_person_perception(frames, perception, out: Latest) -> None:
+    """The people pipeline on each newest frame, on its own thread; publishes a PersonTrack
+    (or None while nobody is tracked) stamped with the frame's capture time."""
+    loop = asyncio.get_running_loop()
+    pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="people")
+    seen = frames.version
+    try:
+        while True:
+            frame = await frames.next(seen)
+            seen = frames.version
+            try:
+                track = await loop.run_in_executor(pool, perception, frame)
+            except GroundstationError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - any failure here is a perception failure
+                raise PerceptionError(f"{perception.name} failed on frame {frame.seq}: "
+                                      f"{exc.__class__.__name__}: {exc}") from exc
+            out.publish(track)
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def status_line(t: float, cmd, track: PersonTrack | None, source: str) -> str:
+    if cmd.state == SEARCHING:
+        return (f"{t:6.1f} s  searching: person out of sight for {cmd.lost_s:4.1f} s, "
+                f"yawing {cmd.yaw_rate:+.0f}°/s")
+    if cmd.state == TRAILING:
+        return (f"{t:6.1f} s  person out of sight for {cmd.lost_s:4.1f} s: flying on to where "
+                f"they were last seen (vx {cmd.vx:+.2f} m/s, yaw {cmd.yaw_rate:+4.0f}°/s)")
+    rng = f"{cmd.range_m:4.1f} m" if cmd.range_m is not None else "  ? m"
+    head = f"heading {math.degrees(track.heading):+4.0f}°" if track and track.heading is not None \
+        else "heading ?"
+    box = "box " + ",".join(f"{v:.0f}" for v in track.box) + " " if track else ""
+    return (f"{t:6.1f} s  following #{track.id if track else '?'}: {rng} away, {box}bearing "
+            f"{math.degrees(track.bearing) if track else 0:+4.0f}°, {head}  →  vx {cmd.vx:+.2f} "
+            f"vy {cmd.vy:+.2f} m/s, yaw {cmd.yaw_rate:+4.0f}°/s  ({source})")
+
+
+async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: ObstacleModel,
+                        people, m: CorridorMap, start: tuple[float, float, float], *,
+                        duration: float = 60.0, config: FollowConfig = FollowConfig(),
+                        progress: Callable[[str], None] = print,
+                        safety: SafetyConfig = SafetyConfig(), connect_timeout: float = 5.0,
+                        explain_crash: Callable[[], str] | None = None,
+                        on_airborne: Callable[[], None] | None = None) -> FollowReport:
+    """Take off at ``start`` (x, y, heading°), follow the person ``people`` tracks for
+    ``duration`` seconds, land. Raises PersonLostError (after landing) when the person stays
+    out of sight for the follower's ``land_after_s``."""
+    wall0 = time.monotonic()
+    tracks: Latest[PersonTrack | None] = Latest("people")
+    report = FollowReport()
+
+    async def body(distances, tasks, sup, t_takeoff):
+        loop = asyncio.get_running_loop()
+        follower = PersonFollower(config)
+        tm = drone.telemetry
+        period = 1.0 / CONTROL_HZ
+        next_tick = next_line = loop.time()
+        holding = ""
+        while loop.time() - t_takeoff < duration:
+            now = loop.time()
+            check_tasks(tasks)
+            pose, status, d = tm.pose_channel.value, tm.status_channel.value, distances.value
+            link = tm.link_channel.value
+            verdict = sup.check(Observed(
+                now, drone.connected, drone.lost_reason, link.quality if link else None, pose,
+                status, camera.health(now), d, math.inf, math.inf, now - t_takeoff))
+            track = tracks.value
+            if track is not None and now - track.t > 1.0:
+                track = None
+            if verdict == HOVER:
+                drone.set_hover(0.0, 0.0, 0.0, m.cruise_height)
+                if sup.holding != holding and not holding:
+                    progress(f"safety: {sup.holding} — holding still")
+                holding = sup.holding
+            else:
+                assert verdict == CONTINUE
+                holding = ""
+                cmd = follower.step(pose, track, d, now)
+                drone.set_hover(cmd.vx, cmd.vy, cmd.yaw_rate, m.cruise_height)
+                report.ticks += 1
+                if cmd.state == FOLLOWING and track is not None and track.seen:
+                    report.in_view_ticks += 1
+                    if cmd.range_m is not None:
+                        report.range_errors.append(abs(cmd.range_m - config.distance))
+                if cmd.state != FOLLOWING and cmd.lost_s > config.land_after_s:
+                    raise _Lost(cmd.lost_s)
+                if now >= next_line:
+                    next_line = now + PROGRESS_EVERY_S
+                    progress(status_line(now - t_takeoff, cmd, track, people.name))
+            next_tick += period
+            await asyncio.sleep(max(0.0, next_tick - loop.time()))
+        return report
+
+    async def landed(rep: FollowReport, flight_s: float) -> FollowReport:
+        rep.flight_s, rep.wall_s = flight_s, time.monotonic() - wall0
+        err = rep.distance_error_m
+        progress(f"landed after {flight_s:.1f} s: the person was in view "
+                 f"{100 * rep.in_view:.0f} % of the time, mean range error "
+                 + (f"{err:.2f} m" if err is not None else "n/a"))
+        return rep
+
+    class _Lost(Exception):
+        def __init__(self, s):
+            self.s = s
+
+    async def guarded(distances, tasks, sup, t_takeoff):
+        try:
+            return await body(distances, tasks, sup, t_takeoff)
+        except _Lost as lost:
+            progress(f"person lost for {lost.s:.0f} s: landing")
+            await drone.land()
+            raise PersonLostError(f"lost sight of the person for {lost.s:.0f} s: landed where "
+                                  f"it was searching") from None
+
+    return await airborne(
+        drone, uri, camera, model, m, start, f"({start[0]:.1f}, {start[1]:.1f})", guarded,
+        landed, progress=progress, safety=safety, connect_timeout=connect_timeout,
+        explain_crash=explain_crash, on_airborne=on_airborne,
+        extra_tasks=[("people", lambda: run_person_perception(camera.frames, people, tracks))])

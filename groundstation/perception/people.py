@@ -1,0 +1,320 @@
+"""People in the frame: a detector (OpenCV's HOG people detector by default, a user's ONNX
+SSD or YOLO person detector, or the simulator's exact boxes for tests) and a tracker that
+keeps one identity per person across frames.
+
+    detector = HogDetector()
+    tracker = PersonTracker(camera_focal_px=128)
+    for frame in frames:
+        tracks = tracker.update(frame.t, detector(frame.image), frame.image.shape)
+
+The tracker is SORT-like: each track a constant-velocity Kalman filter (``cv2.KalmanFilter``)
+on the box centre and size, detections assigned to tracks by IoU with the Hungarian method
+(``scipy.optimize.linear_sum_assignment``); a track is confirmed after ``confirm`` hits and
+dropped after ``max_age_s`` without one. The same identities give each person's crop
+sequence for the semi-supervised loss on real recordings.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from ..errors import UsageError
+
+PERSON_HEIGHT_M = 1.75  # what the range from a box's height assumes
+
+
+@dataclass(frozen=True, slots=True)
+class Detection:
+    box: tuple[float, float, float, float]  # x0, y0, x1, y1 pixels
+    score: float
+
+
+class PersonDetector:
+    """Frame (BGR) → person detections. ``name`` is shown in progress lines."""
+    name = "detector"
+
+    def __call__(self, image: np.ndarray) -> list[Detection]:
+        raise NotImplementedError
+
+
+def _nms(boxes: list, scores: list, threshold: float, overlap: float = 0.45) -> list[Detection]:
+    if not boxes:
+        return []
+    xywh = [[b[0], b[1], b[2] - b[0], b[3] - b[1]] for b in boxes]
+    keep = cv2.dnn.NMSBoxes(xywh, [float(s) for s in scores], threshold, overlap)
+    return [Detection(tuple(float(v) for v in boxes[i]), float(scores[i]))
+            for i in np.asarray(keep).ravel()]
+
+
+class HogDetector(PersonDetector):
+    """OpenCV's HOG + linear SVM people detector (Dalal & Triggs; no weights to download).
+
+    Its window is 64×128 with the person ~96 px tall and a margin round them, so one pass
+    cannot see everyone in a small frame: people far away (2.5–4 m from the 256×160 FPV
+    camera) are found in the frame enlarged 2× and 1.5×, people near (1.5–2.2 m, who fill the
+    frame's height) in the frame with a 40 px border added, where the window's margin can
+    reach outside the picture. Measured on rendered walkers (`docs/results-heading.md`): a
+    person is found in 77 % of frames at about 2 m, 65 % at 3 m, 56 % at 4 m; the tracker
+    carries a track over the frames it misses. The window's boxes are cut to the person inside them (the middle
+    half of the width, 3/4 of the height), as the heading crops and the range expect."""
+    name = "hog"
+    PASSES = ((2.0, 0), (1.5, 20), (1.0, 40))  # (enlargement, border px)
+
+    def __init__(self, threshold: float = 0.3, passes=PASSES):
+        if not hasattr(cv2, "HOGDescriptor"):
+            raise UsageError("this OpenCV build has no HOGDescriptor (OpenCV 5's headless "
+                             "wheel); install opencv-python-headless<5, or pass --detector "
+                             "FILE.onnx")
+        self.hog = cv2.HOGDescriptor()
+        self.hog.setSVMDetector(cv2.HOGDescriptor_getDefaultPeopleDetector())
+        self.threshold, self.passes = threshold, passes
+
+    def __call__(self, image: np.ndarray) -> list[Detection]:
+        boxes, scores = [], []
+        scale = max(1.0, 160.0 / image.shape[0])  # larger frames: as if 160 px tall
+        for s, border in self.passes:
+            img = cv2.copyMakeBorder(image, border, border, border, border,
+                                     cv2.BORDER_REPLICATE) if border else image
+            s = s / scale
+            big = cv2.resize(img, None, fx=s, fy=s, interpolation=cv2.INTER_LINEAR) \
+                if s != 1 else img
+            rects, weights = self.hog.detectMultiScale(big, winStride=(8, 8), padding=(8, 8),
+                                                       scale=1.05)
+            for (x, y, w, h), wt in zip(np.asarray(rects).reshape(-1, 4), np.ravel(weights)):
+                x0, y0 = x / s - border + w / s / 4, y / s - border + h / s / 8
+                boxes.append((x0, y0, x0 + w / s / 2, y0 + h / s * 0.75))
+                scores.append(float(wt))
+        return _nms(boxes, scores, self.threshold)
+
+
+class OnnxDetector(PersonDetector):
+    """A user's ONNX person detector through OpenCV's DNN module. Understood outputs:
+    SSD-style rows ``[image, class, score, x0, y0, x1, y1]`` (normalized corners, as
+    MobileNet-SSD exports give) and YOLO (v5: N×(5+C) with objectness; v8 and later:
+    (4+C)×N), boxes in input pixels. ``person_class``: 0 for COCO-trained YOLO, 1 for
+    COCO SSD, 15 for VOC MobileNet-SSD."""
+
+    def __init__(self, path, input_size: int = 320, person_class: int | None = None,
+                 threshold: float = 0.5):
+        path = Path(path)
+        if not path.is_file():
+            raise UsageError(f"{path}: no such detector file; pass an ONNX person detector")
+        try:
+            self.net = cv2.dnn.readNetFromONNX(str(path))
+        except cv2.error as e:
+            raise UsageError(f"{path}: OpenCV cannot load this ONNX model "
+                             f"({str(e).strip().splitlines()[-1]})") from None
+        self.size, self.threshold = input_size, threshold
+        self.person_class = person_class
+        self.name = f"onnx:{path.name}"
+
+    def __call__(self, image: np.ndarray) -> list[Detection]:
+        blob = cv2.dnn.blobFromImage(image, 1 / 255.0, (self.size, self.size), swapRB=True)
+        self.net.setInput(blob)
+        return parse_detections(self.net.forward(), image.shape, self.size, self.person_class,
+                                self.threshold)
+
+
+def parse_detections(out: np.ndarray, shape, size: int, person_class: int | None,
+                     threshold: float) -> list[Detection]:
+    """Person boxes in image pixels from an SSD or YOLO output tensor (see OnnxDetector)."""
+    H, W = shape[:2]
+    out = np.asarray(out, dtype=np.float32)
+    if out.ndim == 4 and out.shape[-1] == 7:  # SSD: 1×1×N×7
+        rows = out.reshape(-1, 7)
+        cls = 1 if person_class is None else person_class
+        rows = rows[(rows[:, 1] == cls) & (rows[:, 2] >= threshold)]
+        return _nms([(r[3] * W, r[4] * H, r[5] * W, r[6] * H) for r in rows],
+                    list(rows[:, 2]), threshold)
+    out = out.reshape(out.shape[-2:]) if out.ndim == 3 else out
+    if out.ndim != 2:
+        raise UsageError(f"detector output of shape {out.shape}: not SSD (N×7) or YOLO")
+    cls = 0 if person_class is None else person_class
+    v8 = out.shape[0] == 84 if 84 in out.shape or 85 in out.shape else out.shape[0] < out.shape[1]
+    if v8:  # YOLOv8 and later: (4+C)×N (C = 80 for COCO)
+        rows = out.T
+        scores = rows[:, 4 + cls]
+    else:  # YOLOv5: N×(5+C)
+        rows = out
+        scores = rows[:, 4] * rows[:, 5 + cls]
+    keep = scores >= threshold
+    rows, scores = rows[keep], scores[keep]
+    sx, sy = W / size, H / size
+    boxes = [((cx - w / 2) * sx, (cy - h / 2) * sy, (cx + w / 2) * sx, (cy + h / 2) * sy)
+             for cx, cy, w, h in rows[:, :4]]
+    return _nms(boxes, list(scores), threshold)
+
+
+class OracleDetector(PersonDetector):
+    """The simulator's exact boxes of the people in view (``Frame.people``): for tests only,
+    never the default; a real camera's frames carry none."""
+    name = "oracle"
+
+    def __call__(self, image: np.ndarray, people=None) -> list[Detection]:
+        if people is None:
+            raise UsageError("the oracle detector needs the simulator's frames")
+        return [Detection(tuple(p.box), 1.0) for p in people if p.visible]
+
+
+# ------------------------------------------------------------------ tracking
+def iou(a, b) -> float:
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+@dataclass
+class Track:
+    id: int
+    kf: cv2.KalmanFilter
+    t_seen: float
+    hits: int = 1
+    box: tuple[float, float, float, float] = (0, 0, 0, 0)
+    crops: list = field(default_factory=list)  # (t, crop) while ``keep_crops``
+
+    def predicted(self) -> tuple[float, float, float, float]:
+        cx, cy, w, h = (float(v) for v in self.kf.statePost[:4, 0])
+        return cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2
+
+
+def _kalman(box, t: float) -> cv2.KalmanFilter:
+    """State: centre x, y, width, height and their rates (px, px/s)."""
+    kf = cv2.KalmanFilter(8, 4)
+    kf.measurementMatrix = np.eye(4, 8, dtype=np.float32)
+    kf.processNoiseCov = np.diag([4, 4, 4, 4, 400, 400, 100, 100]).astype(np.float32)
+    kf.measurementNoiseCov = np.diag([9, 9, 16, 16]).astype(np.float32)
+    kf.errorCovPost = np.diag([10, 10, 10, 10, 1e4, 1e4, 1e4, 1e4]).astype(np.float32)
+    x0, y0, x1, y1 = box
+    kf.statePost = np.array([[(x0 + x1) / 2], [(y0 + y1) / 2], [x1 - x0], [y1 - y0],
+                             [0], [0], [0], [0]], np.float32)
+    return kf
+
+
+class PersonTracker:
+    """Keeps identities of the people in view; ``target`` is the one being followed (the
+    first confirmed track, kept while it lives; then the confirmed track nearest where the
+    target was last seen)."""
+
+    def __init__(self, confirm: int = 2, max_age_s: float = 1.0, min_iou: float = 0.2,
+                 keep_crops: bool = False):
+        self.confirm, self.max_age_s, self.min_iou = confirm, max_age_s, min_iou
+        self.keep_crops = keep_crops
+        self.tracks: list[Track] = []
+        self._next = 1
+        self._t: float | None = None
+        self.target_id: int | None = None
+        self._target_last: tuple | None = None
+        self._target_t = 0.0
+        self.retarget_any_s = 3.0  # s after losing the target when anyone will do
+
+    def update(self, t: float, detections: list[Detection], image: np.ndarray | None = None
+               ) -> list[Track]:
+        dt = 0.0 if self._t is None else max(0.0, t - self._t)
+        self._t = t
+        for tr in self.tracks:
+            tr.kf.transitionMatrix = np.eye(8, dtype=np.float32) + \
+                np.eye(8, 8, 4, dtype=np.float32) * dt
+            tr.kf.predict()
+            tr.kf.statePost = tr.kf.statePre.copy()
+            tr.kf.errorCovPost = tr.kf.errorCovPre.copy()
+        pairs = []
+        if self.tracks and detections:
+            cost = np.array([[1.0 - iou(tr.predicted(), d.box) for d in detections]
+                             for tr in self.tracks])
+            rows, cols = linear_sum_assignment(cost)
+            pairs = [(r, c) for r, c in zip(rows, cols) if 1.0 - cost[r, c] >= self.min_iou]
+        matched = {c for _, c in pairs}
+        for r, c in pairs:
+            tr, box = self.tracks[r], detections[c].box
+            tr.kf.correct(np.array([[(box[0] + box[2]) / 2], [(box[1] + box[3]) / 2],
+                                    [box[2] - box[0]], [box[3] - box[1]]], np.float32))
+            tr.t_seen, tr.hits, tr.box = t, tr.hits + 1, box
+        for c, d in enumerate(detections):
+            if c not in matched:
+                self.tracks.append(Track(self._next, _kalman(d.box, t), t, 1, d.box))
+                self._next += 1
+        self.tracks = [tr for tr in self.tracks if t - tr.t_seen <= self.max_age_s]
+        if self.keep_crops and image is not None:
+            from .heading import crop_box
+            for tr in self.tracks:
+                if tr.t_seen == t:
+                    tr.crops.append((t, crop_box(image, tr.box)))
+        self._choose_target()
+        return self.tracks
+
+    def _choose_target(self) -> None:
+        live = {tr.id: tr for tr in self.tracks if tr.hits >= self.confirm}
+        if self.target_id in live:
+            self._target_last = live[self.target_id].box
+            self._target_t = self._t
+            return
+        if not live:
+            return
+        last = self._target_last
+        if last is None or self._t - self._target_t > self.retarget_any_s:
+            pick = max(live.values(), key=lambda tr: tr.box[3] - tr.box[1])  # the nearest
+        else:
+            # The followed person again: about where and about as tall as they were last
+            # (a detector's false alarm on a door or a far stranger does not qualify).
+            h = last[3] - last[1]
+            like = [tr for tr in live.values() if 0.6 * h <= tr.box[3] - tr.box[1] <= 1.6 * h]
+            if not like:
+                return
+            cx, cy = (last[0] + last[2]) / 2, (last[1] + last[3]) / 2
+            pick = min(like, key=lambda tr: math.hypot((tr.box[0] + tr.box[2]) / 2 - cx,
+                                                       (tr.box[1] + tr.box[3]) / 2 - cy))
+        self.target_id = pick.id
+        self._target_last = pick.box
+        self._target_t = self._t
+
+    @property
+    def target(self) -> Track | None:
+        return next((tr for tr in self.tracks if tr.id == self.target_id), None)
+
+
+def range_from_box(box, focal_px: float, image_height: int,
+                   person_height: float = PERSON_HEIGHT_M) -> float | None:
+    """Metres to a person from their box's height (pinhole camera, standing person); None
+    when the box is cut by the top or bottom of the picture (its height says nothing)."""
+    x0, y0, x1, y1 = box
+    if y0 <= 1 or y1 >= image_height - 1 or y1 - y0 < 4:
+        return None
+    return focal_px * person_height / (y1 - y0)
+
+
+class PersonPerception:
+    """Detector → tracker → heading of the followed person, on one frame: what the follow
+    flight runs on its people thread. ``heading``: a HeadingEstimator or None (no
+    feed-forward). The oracle detector reads the simulator's boxes from the frame."""
+
+    def __init__(self, detector: PersonDetector, heading, focal_px: float,
+                 person_height: float = PERSON_HEIGHT_M):
+        self.detector, self.heading = detector, heading
+        self.focal_px, self.person_height = focal_px, person_height
+        self.tracker = PersonTracker()
+        self.name = detector.name + (f"+{heading.name}" if heading else "")
+
+    def __call__(self, frame):
+        from ..types import PersonTrack
+        from .heading import box_bearing
+        image = frame.image
+        dets = self.detector(image, frame.people) if isinstance(self.detector, OracleDetector) \
+            else self.detector(image)
+        self.tracker.update(frame.t, dets)
+        tr = self.tracker.target
+        if tr is None:
+            return None
+        seen = tr.t_seen == frame.t
+        box = tr.box if seen else tr.predicted()
+        heading = self.heading(image, box, self.focal_px) if (self.heading and seen) else None
+        return PersonTrack(frame.t, tr.id, tuple(float(v) for v in box), seen,
+                           range_from_box(box, self.focal_px, image.shape[0], self.person_height),
+                           box_bearing(box, image.shape[1], self.focal_px), heading,
+                           self.name, box[3] >= image.shape[0] - 1)

@@ -1,0 +1,180 @@
+"""Person following: the detector on rendered frames, ONNX output parsing, the tracker's
+identities, the follower's responses, and short follow dry runs through cflib."""
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from groundstation.control.follow import FOLLOWING, SEARCHING, TRAILING, FollowConfig, PersonFollower
+from groundstation.maps import load_map
+from groundstation.perception.people import (Detection, HogDetector, PersonTracker,
+                                             parse_detections, range_from_box)
+from groundstation.types import PersonTrack, Pose, WindowDistances
+
+ROOT = Path(__file__).resolve().parent.parent
+LAB = ROOT / "maps" / "lab.yaml"
+
+
+# ------------------------------------------------------------------ detection
+def test_hog_finds_a_rendered_person():
+    import cv2
+
+    from groundstation.sim.world import MapWorld
+    world = MapWorld(load_map(LAB), 1, people=[([(8.0, 0.0), (12.0, 0.0)], 0.0001)])
+    try:
+        world.walkers[0].travelled = world.walkers[0].offset = 0.0
+        world.advance_to(0.05)
+        for d in (2.0, 3.0):
+            image = cv2.cvtColor(world.render(8.0 - d, 0.0, 1.0, 0.0), cv2.COLOR_RGB2BGR)
+            (truth,) = world.person_views(8.0 - d, 0.0, 1.0, 0.0)
+            dets = HogDetector()(image)
+            assert dets, f"no detection at {d} m"
+            best = max(dets, key=lambda det: det.score)
+            cx = (best.box[0] + best.box[2]) / 2
+            assert abs(cx - (truth.box[0] + truth.box[2]) / 2) < 15
+    finally:
+        world.close()
+
+
+def test_ssd_and_yolo_outputs_parse_to_person_boxes():
+    ssd = np.zeros((1, 1, 3, 7), np.float32)
+    ssd[0, 0, 0] = [0, 1, 0.9, 0.25, 0.1, 0.5, 0.9]  # a person
+    ssd[0, 0, 1] = [0, 3, 0.95, 0.0, 0.0, 0.2, 0.2]  # a car
+    ssd[0, 0, 2] = [0, 1, 0.2, 0.6, 0.1, 0.8, 0.9]  # a person, low score
+    (d,) = parse_detections(ssd, (160, 256, 3), 320, None, 0.5)
+    assert d.box == pytest.approx((64, 16, 128, 144)) and d.score == pytest.approx(0.9)
+    # YOLOv8: (4 + 80) × N, centre/size in input pixels, class 0 = person.
+    v8 = np.zeros((1, 84, 2), np.float32)
+    v8[0, :4, 0] = [160, 160, 64, 128]
+    v8[0, 4, 0] = 0.8
+    v8[0, :4, 1] = [50, 50, 20, 20]
+    v8[0, 6, 1] = 0.9  # another class
+    (d,) = parse_detections(v8, (160, 256, 3), 320, None, 0.5)
+    assert d.box == pytest.approx((102.4, 48, 153.6, 112))
+    # YOLOv5: N × (5 + 80) with objectness.
+    v5 = np.zeros((1, 2, 85), np.float32)
+    v5[0, 0, :6] = [160, 160, 64, 128, 0.9, 0.9]
+    v5[0, 1, :6] = [160, 160, 64, 128, 0.3, 0.9]
+    assert len(parse_detections(v5, (160, 256, 3), 320, None, 0.5)) == 1
+
+
+def test_range_from_box_height():
+    assert range_from_box((100, 24, 140, 136), 128.0, 160) == pytest.approx(128 * 1.75 / 112)
+    assert range_from_box((100, 0, 140, 136), 128.0, 160) is None  # head cut off
+    assert range_from_box((100, 20, 140, 160), 128.0, 160) is None  # feet cut off
+
+
+# ------------------------------------------------------------------ tracking
+def _box(cx, w=30, h=90, top=30):
+    return (cx - w / 2, top, cx + w / 2, top + h)
+
+
+def test_tracker_keeps_identity_through_crossing_and_a_missed_frame():
+    tr = PersonTracker()
+    ids = {}
+    for k in range(30):
+        t = k / 15
+        a, b = 60 + 4 * k, 200 - 4 * k  # two people walking past each other
+        dets = [Detection(_box(a), 1.0), Detection(_box(b, h=70, top=45), 1.0)]
+        if k in (12, 13):
+            dets = dets[1:]  # the first one missed twice
+        tracks = tr.update(t, dets)
+        for track in tracks:
+            if track.t_seen == t:
+                cx = (track.box[0] + track.box[2]) / 2
+                who = "a" if abs(cx - a) < abs(cx - b) else "b"
+                ids.setdefault(who, set()).add(track.id)
+    assert ids["a"] == {1} and ids["b"] == {2}
+    # The followed one is the nearest (tallest box) and stays so.
+    assert tr.target_id == 1
+
+
+def test_tracker_drops_a_track_after_max_age_and_retargets():
+    tr = PersonTracker(max_age_s=0.5)
+    for k in range(5):
+        tr.update(k / 10, [Detection(_box(100), 1.0)])
+    assert tr.target.id == 1
+    tr.update(1.2, [Detection(_box(180), 1.0)])
+    assert all(t.id != 1 for t in tr.tracks)
+    tr.update(1.3, [Detection(_box(182), 1.0)])
+    assert tr.target.id == 2
+
+
+# ------------------------------------------------------------------ the follower
+def _pose(x=0.0, y=0.0, yaw=0.0, t=0.0):
+    return Pose(t, x, y, 1.0, yaw, 0.0, 0.0, 0)
+
+
+def _track(t, rng, bearing, heading=None, seen=True):
+    return PersonTrack(t, 1, (0, 0, 1, 1), seen, rng, bearing, heading)
+
+
+def test_follower_turns_toward_a_person_drifting_sideways():
+    for bearing, sign in ((0.3, -1), (-0.3, 1)):  # right of the axis → turn right (negative)
+        f = PersonFollower()
+        cmd = f.step(_pose(), _track(0.0, 2.0, bearing), None, 0.0)
+        assert cmd.state == FOLLOWING and math.copysign(1, cmd.yaw_rate) == sign
+        assert abs(cmd.yaw_rate) == pytest.approx(2.5 * math.degrees(0.3))
+
+
+def test_follower_closes_in_on_a_person_walking_away_and_feed_forward_adds_their_speed():
+    plain = PersonFollower(FollowConfig(feed_forward=False))
+    ahead = PersonFollower(FollowConfig(feed_forward=True))
+    for k in range(20):  # walking away along +x at 0.5 m/s, seen walking N (away)
+        t = k * 0.1
+        track = _track(t, 2.0 + t * 0.5, 0.0, math.pi / 2)
+        c_plain = plain.step(_pose(t=t), track, None, t)
+        c_ahead = ahead.step(_pose(t=t), track, None, t)
+    assert c_plain.vx == pytest.approx(0.8 * (2.95 - 2.0), abs=0.1)  # proportional only
+    assert c_ahead.feed_forward == pytest.approx(0.5, abs=0.1)
+    assert c_ahead.vx == pytest.approx(c_plain.vx + c_ahead.feed_forward, abs=0.05)
+    # Seen walking towards the drone (S): feed-forward takes speed off.
+    towards = ahead.step(_pose(t=2.0), _track(2.0, 4.0, 0.0, -math.pi / 2), None, 2.0)
+    assert towards.feed_forward < -0.5
+
+
+def test_follower_backs_off_slowly_and_stops_for_an_obstacle_before_the_person():
+    f = PersonFollower()
+    cmd = f.step(_pose(), _track(0.0, 0.8, 0.0), None, 0.0)
+    assert -0.41 < cmd.vx < 0
+    f = PersonFollower()
+    d = WindowDistances(0.0, 3.0, 0.3, 0.3)  # something close ahead and right, person at 4 m
+    cmd = f.step(_pose(), _track(0.0, 4.0, 0.0), d, 0.0)
+    assert cmd.vx <= 0.0 and cmd.vy > 0  # stops, slides left
+
+
+def test_follower_trails_then_searches_when_the_person_is_lost():
+    f = PersonFollower()
+    f.step(_pose(), _track(0.0, 3.0, -0.2), None, 0.0)  # last seen ahead, a little left
+    cmd = f.step(_pose(t=1.0), None, None, 1.0)
+    assert cmd.state == TRAILING and cmd.vx > 0  # on to where they were
+    cmd = f.step(_pose(x=2.9, y=0.6, t=5.0), None, None, 5.0)
+    assert cmd.state == SEARCHING and cmd.yaw_rate > 0  # they went left: look left
+    assert cmd.lost_s == pytest.approx(5.0)
+
+
+# ------------------------------------------------------------------ dry runs
+def test_follow_dry_run_keeps_a_walker_in_view():
+    from groundstation.sim.dryrun import dry_run_follow
+    m = load_map(LAB)
+    walk = ([(2.2, 0.0), (9.0, 0.0)], (0.0, 0.0, 0.0))
+    r = dry_run_follow(m, seed=0, walk=walk, detector="oracle", heading_model=None,
+                       progress=lambda line: None, extra_people=False, start_after=3.0)
+    assert r.error is None and r.collisions == 0
+    assert r.in_view > 0.9
+    # It followed: the drone ended near where the walk ended, not where it started.
+    t, x, y, px, py = r.trajectory[-1]
+    assert x > 4.0
+
+
+def test_follow_cli_refuses_bad_input():
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "groundstation", "follow", *args],
+                              capture_output=True, text=True, cwd=ROOT, timeout=120)
+    r = run("--dry-run", "--heading", "nope.pt")
+    assert r.returncode == 2 and "nope.pt" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    r = run("--uri", "radio://0/80/2M", "--detector", "oracle", "--heading", "none")
+    assert r.returncode == 2 and "--dry-run" in r.stderr
