@@ -403,14 +403,22 @@ def cmd_dataset_heading(args) -> int:
     from .training.heading_data import generate, read_rows
 
     out = Path(args.out)
+    if args.from_video:
+        from .training.heading_data import from_video
+        with tqdm(unit="frame", desc="detecting and tracking", disable=args.quiet) as bar:
+            n = from_video(out, args.from_video, progress=bar.update)
+        print(f"{out}: {n} unlabeled crops of tracked people from {args.from_video} (for the "
+              f"SSL estimator; label some by writing heading_rad)")
+        return 0
     have = len(read_rows(out)) if (out / "labels.csv").exists() else 0
     if have >= args.crops:
         print(f"{out}: already has {have} crops")
         return 0
+    seq = max(3, -(-args.crops // args.people)) if args.people else args.sequence
     with tqdm(total=args.crops, initial=have, unit="crop", desc="rendering",
               disable=args.quiet) as bar:
         n = generate(out, args.maps, args.crops, args.seed, progress=bar.update,
-                     seq_frames=args.sequence)
+                     seq_frames=seq)
     print(f"{out}: {n} person crops with heading labels (labels.csv, crops/)")
     return 0
 
@@ -781,8 +789,14 @@ def build_parser() -> argparse.ArgumentParser:
                           metavar="FILE", help="maps to walk in (default lab and office)")
     dheading.add_argument("--crops", "--frames", type=_positive_int, default=5000,
                           help="crops in the set (default 5000)")
-    dheading.add_argument("--people", "--sequence", dest="sequence", type=_positive_int,
-                          default=32, help="crops per actor's sequence (default 32)")
+    dheading.add_argument("--people", type=_positive_int,
+                          help="simulated people (actors) to spread the crops over (default: "
+                               "one per --sequence crops)")
+    dheading.add_argument("--sequence", type=_positive_int, default=32,
+                          help="crops per actor's sequence (default 32)")
+    dheading.add_argument("--from-video", metavar="FILE",
+                          help="instead of rendering: unlabeled per-person sequences from a "
+                               "recording (HOG detector + tracker, 5 frames/s)")
     dheading.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     dheading.add_argument("--quiet", action="store_true", help="no progress bar")
     dheading.set_defaults(func=cmd_dataset_heading)

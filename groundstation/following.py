@@ -76,7 +76,12 @@ async def run_person_perception(frames, perception, out: Latest) -> None:
         pool.shutdown(wait=False, cancel_futures=True)
 
 
-def status_line(t: float, cmd, track: PersonTrack | None, source: str) -> str:
+def status_line(t: float, cmd, track: PersonTrack | None, source: str, pose=None) -> str:
+    at = f"at ({pose.x:5.2f}, {pose.y:5.2f}) " if pose is not None else ""
+    return at + _status(t, cmd, track, source)
+
+
+def _status(t: float, cmd, track: PersonTrack | None, source: str) -> str:
     if cmd.state == SEARCHING:
         return (f"{t:6.1f} s  searching: person out of sight for {cmd.lost_s:4.1f} s, "
                 f"yawing {cmd.yaw_rate:+.0f}°/s")
@@ -143,7 +148,7 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
                     raise _Lost(cmd.lost_s)
                 if now >= next_line:
                     next_line = now + PROGRESS_EVERY_S
-                    progress(status_line(now - t_takeoff, cmd, track, people.name))
+                    progress(status_line(now - t_takeoff, cmd, track, people.name, pose))
             next_tick += period
             await asyncio.sleep(max(0.0, next_tick - loop.time()))
         return report

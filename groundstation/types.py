@@ -113,3 +113,4 @@ class PersonTrack:
     heading: float | None  # rad, walking direction relative to the camera (E 0, N pi/2)
     source: str = ""
     cut_below: bool = False  # the box reaches the bottom of the picture (feet not seen)
+    feet_angle: float | None = None  # rad below the camera's axis of the box's bottom edge

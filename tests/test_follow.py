@@ -128,12 +128,23 @@ def test_follower_closes_in_on_a_person_walking_away_and_feed_forward_adds_their
         track = _track(t, 2.0 + t * 0.5, 0.0, math.pi / 2)
         c_plain = plain.step(_pose(t=t), track, None, t)
         c_ahead = ahead.step(_pose(t=t), track, None, t)
-    assert c_plain.vx == pytest.approx(0.8 * (2.95 - 2.0), abs=0.1)  # proportional only
+    assert c_plain.vx == pytest.approx(1.0 * (2.95 - 2.0), abs=0.1)  # proportional only
     assert c_ahead.feed_forward == pytest.approx(0.5, abs=0.1)
-    assert c_ahead.vx == pytest.approx(c_plain.vx + c_ahead.feed_forward, abs=0.05)
-    # Seen walking towards the drone (S): feed-forward takes speed off.
-    towards = ahead.step(_pose(t=2.0), _track(2.0, 4.0, 0.0, -math.pi / 2), None, 2.0)
-    assert towards.feed_forward < -0.5
+    assert c_ahead.vx == pytest.approx(min(1.3, c_plain.vx + c_ahead.feed_forward), abs=0.05)
+    assert c_ahead.vx > c_plain.vx + 0.3
+    # Seen walking towards the drone (S) for a second: feed-forward takes speed off, at most
+    # ff_back_max (a front/back mix-up must not send the drone away).
+    for k in range(10):
+        t = 2.0 + k * 0.1
+        towards = ahead.step(_pose(t=t), _track(t, 2.95 - 0.6 * k * 0.1, 0.0, -math.pi / 2),
+                             None, t)
+    assert towards.feed_forward == pytest.approx(-0.3)
+    # One stray estimate does not flip the averaged heading.
+    f = PersonFollower()
+    for k in range(10):
+        f.step(_pose(t=k * 0.1), _track(k * 0.1, 2.0 + 0.05 * k, 0.0, math.pi / 2), None, k * 0.1)
+    stray = f.step(_pose(t=1.0), _track(1.0, 2.5, 0.0, -math.pi / 2), None, 1.0)
+    assert stray.feed_forward > 0
 
 
 def test_follower_backs_off_slowly_and_stops_for_an_obstacle_before_the_person():

@@ -225,3 +225,30 @@ def test_heading_checkpoint_errors(tmp_path):
                     {"extractor": "mobile", "estimator": "vanilla", "size": 64})
     with pytest.raises(checkpoint.CheckpointError):
         HeadingEstimator(wrong)
+
+
+def test_unlabeled_sequences_from_a_recording(tmp_path):
+    """A recording of a walker: the detector and tracker turn it into one actor's ordered,
+    unlabeled crops, which the loader reads and eval refuses to score."""
+    import cv2
+
+    from groundstation.sim.world import MapWorld
+    world = MapWorld(load_map(LAB), 1, people=[([(6.0, 0.0), (12.0, 0.0)], 0.6)])
+    video = tmp_path / "walk.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10, (256, 160))
+    try:
+        world.walkers[0].travelled = world.walkers[0].offset = 0.0
+        for k in range(40):
+            world.advance_to(0.05 + k / 10)
+            px, py, _ = world.people_states()[0]
+            writer.write(cv2.cvtColor(world.render(px - 2.6, 0.0, 1.0, 0.0), cv2.COLOR_RGB2BGR))
+    finally:
+        writer.release()
+        world.close()
+    n = hd.from_video(tmp_path / "set", str(video), fps=5.0, min_track=4)
+    assert n >= 6
+    crops = hd.HeadingCrops(tmp_path / "set")
+    assert np.isnan(crops.heading).all() and len(crops.sequences) >= 1
+    assert [crops.rows[i].seq for i in crops.sequences[0]] == list(range(len(crops.sequences[0])))
+    with pytest.raises(Exception, match="no labeled crops"):
+        train(_args(tmp_path / "set", tmp_path / "h.pt", val=[tmp_path / "set"]))

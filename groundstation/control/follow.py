@@ -35,7 +35,7 @@ FOLLOWING, SEARCHING, TRAILING = "following", "searching", "trailing"
 @dataclass(frozen=True)
 class FollowConfig:
     distance: float = 2.0  # m kept to the person (along the trail)
-    range_gain: float = 0.8  # m/s per metre of distance error
+    range_gain: float = 1.0  # m/s per metre of distance error
     yaw_gain: float = 2.5  # deg/s per degree of bearing
     yaw_rate_max: float = 120.0  # deg/s
     speed_max: float = 1.3  # m/s
@@ -44,6 +44,9 @@ class FollowConfig:
     walk_max: float = 1.8  # m/s, the most a walking speed estimate is believed
     speed_tau: float = 0.6  # s, smoothing of the person's velocity
     range_smoothing: float = 0.4  # of each new range reading taken
+    heading_tau: float = 0.5  # s, averaging of the heading estimates
+    moving_min: float = 0.3  # m/s: below this the person stands, nothing to feed forward
+    ff_back_max: float = 0.3  # m/s the feed-forward may take off (walking at the drone)
     crumb_m: float = 0.25  # m between trail points
     reached_m: float = 0.35  # m: a trail point this near is passed
     lost_after_s: float = 0.6  # s without a detection: trailing, then searching
@@ -73,6 +76,8 @@ class PersonFollower:
         self._seen_t: float | None = None
         self._pos: tuple[float, float, float] | None = None  # t, x, y of the person
         self._vel = (0.0, 0.0)
+        self._heading_xy: tuple[float, float] | None = None
+        self._heading_t: float | None = None
 
     # ------------------------------------------------------------ what was seen
     def _observe(self, pose: Pose, tr: PersonTrack) -> None:
@@ -80,15 +85,23 @@ class PersonFollower:
             return
         self._seen_t = tr.t
         self._last_bearing = tr.bearing
-        if tr.range_m is None:
+        rng = tr.range_m
+        if tr.feet_angle is not None and tr.feet_angle > 0.05:
+            # Where the feet meet the floor (the camera's height known) says the range better
+            # than the box's height: a detector's box is often the right place at the wrong
+            # scale, its bottom edge rarely wrong.
+            ground = pose.z / math.tan(tr.feet_angle)
+            if 0.5 < ground < 10.0:
+                rng = ground
+        if rng is None:
             if tr.cut_below and self.range is not None:
                 # Feet out of the picture: nearer than where they would show (about the set
                 # distance at cruise height), so never a reason to close in.
                 self.range = min(self.range, self.cfg.distance)
             return
         # Box heights are noisy (a detector's box, a stride): the range is smoothed.
-        self.range = tr.range_m if self.range is None else \
-            self.range + self.cfg.range_smoothing * (tr.range_m - self.range)
+        self.range = rng if self.range is None else \
+            self.range + self.cfg.range_smoothing * (rng - self.range)
         a = math.radians(pose.yaw) - tr.bearing
         x, y = pose.x + self.range * math.cos(a), pose.y + self.range * math.sin(a)
         if self._pos is not None and tr.t > self._pos[0]:
@@ -98,10 +111,29 @@ class PersonFollower:
             self._vel = (self._vel[0] + k * (vx - self._vel[0]),
                          self._vel[1] + k * (vy - self._vel[1]))
         self._pos = (tr.t, x, y)
+        # A person walking back the way they came shortens the trail: points they have
+        # come back past go.
+        while len(self.trail) >= 2 and math.dist(self.trail[-2], (x, y)) < \
+                math.dist(self.trail[-2], self.trail[-1]):
+            self.trail.pop()
         if not self.trail or math.dist(self.trail[-1], (x, y)) >= self.cfg.crumb_m:
             self.trail.append((x, y))
         else:
             self.trail[-1] = (x, y)
+
+    def _smoothed_heading(self, tr: PersonTrack, yaw: float) -> float | None:
+        """The walking direction in the map frame, averaged on the circle over about
+        ``heading_tau`` (one crop's estimate is noisy, and front and back get mixed up)."""
+        if tr.heading is not None and tr.seen and tr.t != self._heading_t:
+            a = tr.heading + yaw - math.pi / 2  # camera-relative → map frame
+            dt = 0.0 if self._heading_t is None else tr.t - self._heading_t
+            k = 1.0 if self._heading_xy is None else min(1.0, dt / self.cfg.heading_tau)
+            hx, hy = self._heading_xy or (0.0, 0.0)
+            self._heading_xy = (hx + k * (math.cos(a) - hx), hy + k * (math.sin(a) - hy))
+            self._heading_t = tr.t
+        if self._heading_xy is None or math.hypot(*self._heading_xy) < 0.3:
+            return None  # no estimate, or the estimates disagree
+        return math.atan2(self._heading_xy[1], self._heading_xy[0])
 
     def walking_speed(self) -> float:
         return min(self.cfg.walk_max, math.hypot(*self._vel))
@@ -133,16 +165,18 @@ class PersonFollower:
         ff = 0.0
         if visible:
             speed = cfg.range_gain * (length - cfg.distance) if point is not None else 0.0
-            if cfg.feed_forward and track.heading is not None and len(self.trail) >= 1:
+            walk = self._smoothed_heading(track, yaw)
+            if cfg.feed_forward and walk is not None and len(self.trail) >= 1 and \
+                    self.walking_speed() >= cfg.moving_min:
                 # The person's velocity along the trail's last direction (towards them):
                 # walking away adds speed, walking at the drone takes it off.
-                walk = track.heading + yaw - math.pi / 2  # camera-relative → map frame
                 end = self.trail[-1]
                 ref = self.trail[-2] if len(self.trail) >= 2 else (pose.x, pose.y)
                 d = math.dist(ref, end)
                 if d > 1e-6:
                     ux, uy = (end[0] - ref[0]) / d, (end[1] - ref[1]) / d
                     ff = self.walking_speed() * (math.cos(walk) * ux + math.sin(walk) * uy)
+                    ff = max(-cfg.ff_back_max, ff)  # a front/back mix-up must not send it away
                     speed += ff
             bearing = track.bearing
             yaw_rate = -cfg.yaw_gain * math.degrees(bearing)

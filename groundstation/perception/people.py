@@ -317,4 +317,6 @@ class PersonPerception:
         return PersonTrack(frame.t, tr.id, tuple(float(v) for v in box), seen,
                            range_from_box(box, self.focal_px, image.shape[0], self.person_height),
                            box_bearing(box, image.shape[1], self.focal_px), heading,
-                           self.name, box[3] >= image.shape[0] - 1)
+                           self.name, box[3] >= image.shape[0] - 1,
+                           None if box[3] >= image.shape[0] - 1 else
+                           math.atan((box[3] - image.shape[0] / 2) / self.focal_px))

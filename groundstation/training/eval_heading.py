@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import UsageError
 from ..perception.heading import ACC_RAD, HeadingEstimator, angle_diff, metrics
 from .heading_data import HeadingCrops, generate
 from .train_heading import exact_crop
@@ -26,6 +27,12 @@ def run(args) -> dict:
         generate(tmp, list(args.maps or DEFAULT_MAPS), args.frames, args.seed)
         data = [tmp]
     crops = HeadingCrops(data)
+    labeled = np.flatnonzero(np.isfinite(crops.heading))
+    if len(labeled) == 0:
+        raise UsageError(f"{data[0]}: no labeled crops to score (heading_rad is empty)")
+    if len(labeled) < len(crops):
+        from .train_heading import _subset
+        crops = _subset(crops, labeled)
     xy = np.array([est.shown(exact_crop(im, est.size)) for im in crops.images])
     shown = np.arctan2(xy[:, 1], xy[:, 0])
     pred = np.angle(np.exp(1j * (shown - crops.bearing)))  # in the camera's frame

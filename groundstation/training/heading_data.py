@@ -11,6 +11,9 @@ On disk (a user's own labeled crops can be written the same way; leave ``bearing
         x0,y0,x1,y1
     DIR/info.json            how the set was made
 
+An empty ``heading_rad`` marks an unlabeled crop (``--from-video`` writes only those: the
+tracked people of a recording, for the semi-supervised loss).
+
 ``heading_rad`` is the walking direction relative to the camera's optical axis, projected on
 the ground (Table 4.1: E = 0 to the image's right, N = π/2 away from the camera, S = −π/2
 towards it). ``bearing_rad`` is the angle of the box centre right of that axis: a crop shows
@@ -219,7 +222,8 @@ def read_rows(data: Path) -> list[Row]:
             try:
                 rows.append(Row(r["crop"], int(r["actor"]), int(r["seq"]),
                                 float(r.get("t") or 0), r.get("map") or "",
-                                int(r.get("world_seed") or 0), float(r["heading_rad"]),
+                                int(r.get("world_seed") or 0),
+                                float(r["heading_rad"]) if r["heading_rad"] else math.nan,
                                 float(r.get("bearing_rad") or 0), float(r.get("distance_m") or 0),
                                 float(r.get("camera_z") or 0)))
             except (ValueError, KeyError) as e:
@@ -260,3 +264,56 @@ class HeadingCrops:
 
     def __len__(self) -> int:
         return len(self.rows)
+
+
+def from_video(out: Path, video: str, fps: float = FPS, progress=None, min_track: int = 8,
+               detector=None) -> int:
+    """Unlabeled per-person sequences from a recording: every 1/``fps`` s a frame, people
+    found by ``detector`` (HOG by default) and kept apart by the tracker; each track of at
+    least ``min_track`` crops becomes one actor. Returns the number of crops written."""
+    from ..perception.people import HogDetector, PersonTracker
+    cap = cv2.VideoCapture(video)
+    if not cap.isOpened():
+        raise UsageError(f"{video}: OpenCV cannot open this video (missing file or codec)")
+    src_fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
+    step = max(1, int(round(src_fps / fps)))
+    detector = detector or HogDetector()
+    tracker = PersonTracker(keep_crops=True)
+    finished: list = []
+    k = 0
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        if k % step == 0:
+            before = {tr.id: tr for tr in tracker.tracks}
+            tracker.update(k / src_fps, detector(frame), frame)
+            alive = {tr.id for tr in tracker.tracks}
+            finished += [tr for i, tr in before.items() if i not in alive]
+            if progress:
+                progress(1)
+        k += 1
+    cap.release()
+    finished += tracker.tracks
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "crops").mkdir(exist_ok=True)
+    labels = out / "labels.csv"
+    rows = read_rows(out) if labels.exists() else []
+    done, actor = len(rows), (rows[-1].actor + 1) if rows else 0
+    written = 0
+    with labels.open("a", newline="") as fh:
+        writer = csv.writer(fh)
+        if not rows:
+            writer.writerow(FIELDS)
+        for tr in finished:
+            if len(tr.crops) < min_track:
+                continue
+            for seq, (t, crop) in enumerate(tr.crops):
+                name = f"{done:06d}.jpg"
+                cv2.imwrite(str(out / "crops" / name), crop, [cv2.IMWRITE_JPEG_QUALITY, 92])
+                writer.writerow([name, actor, seq, f"{t:.2f}", Path(video).name, 0, "", "0",
+                                 "", "", "", "", "", ""])
+                done += 1
+                written += 1
+            actor += 1
+    return written

@@ -98,7 +98,11 @@ def train(args) -> dict:
     if len(train_idx) == 0 or len(val) == 0:
         raise UsageError(f"{args.data}: need crops of at least two actors (one for validation) "
                          f"or a --val set")
-    labeled = rng.permutation(train_idx)[:max(1, int(round(args.labeled_fraction * len(train_idx))))]
+    has_label = train_idx[np.isfinite(data.target[train_idx])]  # unlabeled crops: SSL only
+    if len(has_label) == 0:
+        raise UsageError(f"{args.data}: no labeled crops to train on (heading_rad is empty "
+                         f"everywhere); add a labeled set")
+    labeled = rng.permutation(has_label)[:max(1, int(round(args.labeled_fraction * len(has_label))))]
     in_train = set(train_idx.tolist())
     sequences = [s for s in data.sequences if len(s) >= 3 and s[0] in in_train]
     if args.estimator == "ssl" and not sequences:
