@@ -145,7 +145,7 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
                     if cmd.range_m is not None:
                         report.range_errors.append(abs(cmd.range_m - config.distance))
                 if cmd.state != FOLLOWING and cmd.lost_s > config.land_after_s:
-                    raise _Lost(cmd.lost_s)
+                    raise _Lost(cmd.lost_s, follower.range is not None)
                 if now >= next_line:
                     next_line = now + PROGRESS_EVERY_S
                     progress(status_line(now - t_takeoff, cmd, track, people.name, pose))
@@ -162,17 +162,19 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
         return rep
 
     class _Lost(Exception):
-        def __init__(self, s):
-            self.s = s
+        def __init__(self, s, seen):
+            self.s, self.seen = s, seen
 
     async def guarded(distances, tasks, sup, t_takeoff):
         try:
             return await body(distances, tasks, sup, t_takeoff)
         except _Lost as lost:
-            progress(f"person lost for {lost.s:.0f} s: landing")
+            what = (f"lost sight of the person for {lost.s:.0f} s" if lost.seen
+                    else f"saw nobody in {lost.s:.0f} s")
+            progress(f"{what}: landing")
             await drone.land()
-            raise PersonLostError(f"lost sight of the person for {lost.s:.0f} s: landed where "
-                                  f"it was searching") from None
+            raise PersonLostError(f"{what}: landed where it was searching; stand in front of "
+                                  f"the camera, 1.5-4 m away, before take-off") from None
 
     return await airborne(
         drone, uri, camera, model, m, start, f"({start[0]:.1f}, {start[1]:.1f})", guarded,

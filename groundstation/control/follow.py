@@ -52,6 +52,7 @@ class FollowConfig:
     lost_after_s: float = 0.6  # s without a detection: trailing, then searching
     land_after_s: float = 15.0  # s without a detection: land
     search_rate: float = 40.0  # deg/s
+    acquire_s: float = 5.0  # s looking straight ahead for a person not seen yet, before searching
     danger: float = 0.5  # m, a window this near (and nearer than the person) stops forward motion
     side_push: float = 0.4  # m/s away from a near side
 
@@ -78,6 +79,7 @@ class PersonFollower:
         self._vel = (0.0, 0.0)
         self._heading_xy: tuple[float, float] | None = None
         self._heading_t: float | None = None
+        self._start: float | None = None
 
     # ------------------------------------------------------------ what was seen
     def _observe(self, pose: Pose, tr: PersonTrack) -> None:
@@ -158,7 +160,10 @@ class PersonFollower:
         cfg = self.cfg
         if track is not None:
             self._observe(pose, track)
-        lost = math.inf if self._seen_t is None else now - self._seen_t
+        if self._start is None:
+            self._start = now
+        # Out of sight since the last sighting (or since the first step, for nobody seen yet).
+        lost = now - (self._seen_t if self._seen_t is not None else self._start)
         visible = track is not None and lost <= cfg.lost_after_s
         yaw = math.radians(pose.yaw)
         point, length = self._trail_ahead(pose)
@@ -193,7 +198,10 @@ class PersonFollower:
             else:
                 state = SEARCHING
                 self._vel = (0.0, 0.0)
-                yaw_rate = (-1.0 if self._last_bearing > 0 else 1.0) * cfg.search_rate
+                if self._seen_t is None and now - self._start < cfg.acquire_s:
+                    yaw_rate = 0.0  # not seen yet: look where the person should be first
+                else:
+                    yaw_rate = (-1.0 if self._last_bearing > 0 else 1.0) * cfg.search_rate
                 speed = 0.0
         speed = max(-cfg.back_max, min(cfg.speed_max, speed))
         # Along the trail (backwards: straight away from the person).
