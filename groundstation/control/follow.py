@@ -55,6 +55,8 @@ class FollowConfig:
     acquire_s: float = 5.0  # s looking straight ahead for a person not seen yet, before searching
     danger: float = 0.5  # m, a window this near (and nearer than the person) stops forward motion
     side_push: float = 0.4  # m/s away from a near side
+    slow: float = 1.0  # m, an obstacle nearer than this (and than the person) slows the drone
+    slow_speed: float = 0.3  # m/s
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,8 +71,12 @@ class FollowCommand:
 
 
 class PersonFollower:
-    def __init__(self, config: FollowConfig = FollowConfig()):
+    """``free(x, y)``: whether a map point is open floor (the corridor map's test, with a
+    margin): trail points a bad range puts inside a wall are not flown to."""
+
+    def __init__(self, config: FollowConfig = FollowConfig(), free=None):
         self.cfg = config
+        self.free = free
         self.range: float | None = None
         self.trail: list[tuple[float, float]] = []  # map frame, oldest first; last = the person
         self._last_bearing = 0.0
@@ -113,6 +119,8 @@ class PersonFollower:
             self._vel = (self._vel[0] + k * (vx - self._vel[0]),
                          self._vel[1] + k * (vy - self._vel[1]))
         self._pos = (tr.t, x, y)
+        if self.free is not None and not self.free(x, y):
+            return  # a range that puts them inside a wall: not a place to fly to
         # A person walking back the way they came shortens the trail: points they have
         # come back past go.
         while len(self.trail) >= 2 and math.dist(self.trail[-2], (x, y)) < \
@@ -219,8 +227,11 @@ class PersonFollower:
         if distances is not None and now - distances.t < 0.5:
             left, centre, right = distances.as_tuple()
             person_near = (self.range if self.range is not None else cfg.distance) - 0.6
-            if centre < cfg.danger and centre < person_near:
-                vx = min(vx, 0.0)
+            if centre < person_near:  # something between the drone and the person
+                if centre < cfg.danger:
+                    vx = min(vx, 0.0)
+                elif centre < cfg.slow:
+                    vx = min(vx, cfg.slow_speed)
             if left < cfg.danger and left < person_near:
                 vy -= cfg.side_push
             if right < cfg.danger and right < person_near:
