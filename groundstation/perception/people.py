@@ -63,7 +63,9 @@ class HogDetector(PersonDetector):
     carries a track over the frames it misses. The window's boxes are cut to the person inside them (the middle
     half of the width, 3/4 of the height), as the heading crops and the range expect."""
     name = "hog"
-    PASSES = ((2.0, 0), (1.5, 20), (1.0, 40))  # (enlargement, border px)
+    # (enlargement, border px, least SVM score): the bordered pass sees near people and, in
+    # corridors, tall false alarms (door frames, corridor ends), so it must be surer.
+    PASSES = ((2.0, 0, 0.3), (1.5, 20, 0.3), (1.0, 40, 1.0))
 
     def __init__(self, threshold: float = 0.3, passes=PASSES):
         if not hasattr(cv2, "HOGDescriptor"):
@@ -77,7 +79,7 @@ class HogDetector(PersonDetector):
     def __call__(self, image: np.ndarray) -> list[Detection]:
         boxes, scores = [], []
         scale = max(1.0, 160.0 / image.shape[0])  # larger frames: as if 160 px tall
-        for s, border in self.passes:
+        for s, border, least in self.passes:
             img = cv2.copyMakeBorder(image, border, border, border, border,
                                      cv2.BORDER_REPLICATE) if border else image
             s = s / scale
@@ -86,6 +88,8 @@ class HogDetector(PersonDetector):
             rects, weights = self.hog.detectMultiScale(big, winStride=(8, 8), padding=(8, 8),
                                                        scale=1.05)
             for (x, y, w, h), wt in zip(np.asarray(rects).reshape(-1, 4), np.ravel(weights)):
+                if wt < max(least, self.threshold):
+                    continue
                 x0, y0 = x / s - border + w / s / 4, y / s - border + h / s / 8
                 boxes.append((x0, y0, x0 + w / s / 2, y0 + h / s * 0.75))
                 scores.append(float(wt))
