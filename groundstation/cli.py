@@ -578,6 +578,8 @@ def cmd_bench(args) -> int:
                        lambda m: m.run(seconds=min(args.seconds, 3.0), threads=args.threads)),
         "planner": ("timing the planner on generated maps (about 10 s)", lambda m: m.run()),
         "render": ("timing the simulated world (about 5 s)", lambda m: m.run()),
+        "pipeline": ("following a simulated walker in real time (about 30 s)",
+                     lambda m: m.run()),
         "link": ("measuring the link (about 30 s)",
                  lambda m: m.run(seconds=args.seconds, connects=args.connects)),
     }
@@ -968,7 +970,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="measure speed and timing, print the figures")
     bench.add_argument("what", nargs="?", default="all",
-                       choices=["link", "perception", "planner", "render", "all"],
+                       choices=["link", "perception", "pipeline", "planner", "render", "all"],
                        help="which benchmark (default all)")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--seconds", type=_seconds, default=10.0,

@@ -44,6 +44,20 @@ class FollowReport:
     in_view_ticks: int = 0  # ticks with a fresh detection of the person
     range_errors: list[float] = field(default_factory=list)  # |range − distance|, estimated
     events: list[tuple[float, str]] = field(default_factory=list)
+    # (capture time of the frame a command came from, when the command was set); with the
+    # drone's send times these give frame → setpoint latencies (`bench pipeline`)
+    caused: list[tuple[float, float]] = field(default_factory=list)
+    send_times: list[float] = field(default_factory=list)
+
+    def latencies_s(self) -> list[float]:
+        """Frame capture → the first setpoint sent after the command it caused."""
+        import bisect
+        out = []
+        for frame_t, set_t in self.caused:
+            i = bisect.bisect_left(self.send_times, set_t)
+            if i < len(self.send_times):
+                out.append(self.send_times[i] - frame_t)
+        return out
 
     @property
     def in_view(self) -> float:
@@ -117,7 +131,7 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
         tm = drone.telemetry
         period = 1.0 / CONTROL_HZ
         next_tick = next_line = loop.time()
-        holding = ""
+        holding, last_frame = "", None
         while loop.time() - t_takeoff < duration:
             now = loop.time()
             check_tasks(tasks)
@@ -139,6 +153,9 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
                 holding = ""
                 cmd = follower.step(pose, track, d, now)
                 drone.set_hover(cmd.vx, cmd.vy, cmd.yaw_rate, m.cruise_height)
+                if track is not None and track.seen and track.t != last_frame:
+                    last_frame = track.t
+                    report.caused.append((track.t, loop.time()))
                 report.ticks += 1
                 if cmd.state == FOLLOWING and track is not None and track.seen:
                     report.in_view_ticks += 1
@@ -151,6 +168,7 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
                     progress(status_line(now - t_takeoff, cmd, track, people.name, pose))
             next_tick += period
             await asyncio.sleep(max(0.0, next_tick - loop.time()))
+        report.send_times = list(drone.send_times)
         return report
 
     async def landed(rep: FollowReport, flight_s: float) -> FollowReport:

@@ -68,3 +68,14 @@ def test_bench_perception_times_both_networks_in_one_run():
     assert r["nsidora_fps"] > 0 and r["two_stream_fps"] > 0
     assert r["speedup"] == r["nsidora_fps"] / r["two_stream_fps"] and r["speedup"] > 1
     assert "NSIDORA / two-stream" in perception.format_table(r)
+    assert r["heading_fps"] > 0 and r["hog_detector_fps"] > 0
+    assert "heading" in perception.format_table(r)
+
+
+def test_bench_pipeline_measures_frame_to_setpoint_latency():
+    from groundstation.bench import pipeline
+    r = pipeline.run(detector="oracle", walk_m=3.0)
+    assert r["frames_used"] > 10 and r["setpoints"] > 100
+    assert 0 < r["latency_p50_ms"] <= r["latency_p99_ms"] < 2000
+    assert 10 < r["gap_p50_ms"] < 40  # a 50 Hz stream
+    assert "frame → setpoint latency" in pipeline.format_table(r)

@@ -163,7 +163,8 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
                    model: ObstacleModel | None = None, feed_forward: bool = True,
                    progress: Callable[[str], None] = print, fps: float = 15.0,
                    artefacts: Artefacts = Artefacts(), extra_people: bool = True,
-                   realtime: bool = False, start_after: float = 4.0) -> FollowRunResult:
+                   realtime: bool = False, start_after: float = 4.0,
+                   mode: str = "onboard") -> FollowRunResult:
     """Follow a simulated person walking ``walk`` ((path, start) from :func:`follow_walk`,
     generated from ``seed`` if None) with the real follow flight. ``detector``: "hog",
     "oracle" (the exact boxes) or an ONNX file; ``heading_model``: a checkpoint path or
@@ -219,7 +220,7 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
         recorder = asyncio.create_task(record())
         try:
             return await follow_person(
-                Drone(mode="onboard"), uri, cam, model or OracleDistances(), people, m, start,
+                Drone(mode=mode), uri, cam, model or OracleDistances(), people, m, start,
                 duration=duration, config=FollowConfig(distance=distance,
                                                        feed_forward=feed_forward),
                 progress=progress, explain_crash=lambda: f"simulator: {sim.crash_reason}"
