@@ -861,6 +861,8 @@ def build_parser() -> argparse.ArgumentParser:
                           help="triplet margin epsilon (0.005)")
     theading.add_argument("--lr", type=_number(1e-6, 1.0, above_low=True), default=2e-3)
     theading.add_argument("--seed", type=int, default=0)
+    theading.add_argument("--no-augment", dest="augment", action="store_false",
+                          help="no augmentation (for checking that a set can be fitted)")
     theading.add_argument("--threads", type=int, default=0,
                           help="torch threads (default: all cores)")
     theading.add_argument("--resume", action="store_true", help="continue from --out.state")

@@ -183,11 +183,15 @@ def _args(data, out, **kw):
 
 def test_tiny_training_lowers_the_loss_and_evaluates(tiny_set, tmp_path, capsys):
     out = tmp_path / "h.pt"
-    best = train(_args(tiny_set, out))
+    # Unaugmented, a few steps must fit the crops better.
+    best = train(_args(tiny_set, out, extractor="mobile", val=[tiny_set], epochs=3,
+                       steps_per_epoch=15, augment=False))
     model, ck = checkpoint.load(out, expect="heading")
-    history = ck["meta"]["history"]
-    assert history[-1]["train_loss"] < history[0]["train_loss"]
-    assert ck["config"] == {"extractor": "base", "estimator": "ssl", "size": 64}
+    import json
+    history = json.loads(torch.load(f"{out}.state", weights_only=True)["history"])
+    assert len(history) == 3
+    assert history[-1]["train_loss"] < history[0]["train_loss"] - 0.05, history
+    assert ck["config"] == {"extractor": "mobile", "estimator": "ssl", "size": 64}
     assert best["val_loss"] == min(r["val_loss"] for r in history)
     assert all(r["train_unsupervised"] is not None for r in history)
     from groundstation.training.eval_heading import run
@@ -195,7 +199,7 @@ def test_tiny_training_lowers_the_loss_and_evaluates(tiny_set, tmp_path, capsys)
                                  seed=0, backend="torch"))
     for key in ("angle_diff_rad", "acc", "mse", "fps"):
         assert key in result
-    assert 0 <= result["angle_diff_rad"] <= math.pi and result["crops"] == 80
+    assert 0 <= result["angle_diff_rad"] <= math.pi and result["crops"] == len(hd.read_rows(tiny_set))
 
 
 def test_the_estimator_takes_the_bearing_off(tmp_path):

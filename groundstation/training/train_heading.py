@@ -135,7 +135,11 @@ def train(args) -> dict:
             for group in opt.param_groups:  # cosine decay, from the step alone (resumable)
                 group["lr"] = args.lr * 0.5 * (1 + math.cos(math.pi * k / max(steps_total, 1)))
             pick = rng.choice(labeled, min(args.batch, len(labeled)), replace=len(labeled) < args.batch)
-            images, targets = zip(*(augment(data.images[i], data.target[i], size, rng) for i in pick))
+            if getattr(args, "augment", True):
+                images, targets = zip(*(augment(data.images[i], data.target[i], size, rng)
+                                        for i in pick))
+            else:
+                images, targets = [exact_crop(data.images[i], size) for i in pick], data.target[pick]
             x = to_batch(list(images))
             y = torch.from_numpy(unit(np.array(targets))).float()
             if ssl:
