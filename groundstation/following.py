@@ -174,9 +174,9 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
     async def landed(rep: FollowReport, flight_s: float) -> FollowReport:
         rep.flight_s, rep.wall_s = flight_s, time.monotonic() - wall0
         err = rep.distance_error_m
-        progress(f"landed after {flight_s:.1f} s: the person was in view "
-                 f"{100 * rep.in_view:.0f} % of the time, mean range error "
-                 + (f"{err:.2f} m" if err is not None else "n/a"))
+        progress(f"landed after {flight_s:.1f} s: the person was detected in "
+                 f"{100 * rep.in_view:.0f} % of the control ticks, mean range error (as "
+                 f"estimated) " + (f"{err:.2f} m" if err is not None else "n/a"))
         return rep
 
     class _Lost(Exception):
