@@ -12,7 +12,6 @@ raise), or on a safety trip.
 from __future__ import annotations
 
 import asyncio
-import concurrent.futures
 import math
 import time
 from dataclasses import dataclass, field
@@ -23,10 +22,10 @@ from .channels import Latest
 from .control.follow import FOLLOWING, SEARCHING, TRAILING, FollowConfig, PersonFollower
 from .control.safety import CONTINUE, HOVER, Observed, SafetyConfig
 from .drone import Drone
-from .errors import GroundstationError, PerceptionError
+from .errors import GroundstationError
 from .maps import CorridorMap
 from .mission import PROGRESS_EVERY_S, airborne, check_tasks
-from .perception import ObstacleModel
+from .perception import ObstacleModel, run_on_newest
 from .types import PersonTrack
 
 CONTROL_HZ = 20.0
@@ -71,23 +70,7 @@ class FollowReport:
 async def run_person_perception(frames, perception, out: Latest) -> None:
     """The people pipeline on each newest frame, on its own thread; publishes a PersonTrack
     (or None while nobody is tracked) stamped with the frame's capture time."""
-    loop = asyncio.get_running_loop()
-    pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="people")
-    seen = frames.version
-    try:
-        while True:
-            frame = await frames.next(seen)
-            seen = frames.version
-            try:
-                track = await loop.run_in_executor(pool, perception, frame)
-            except GroundstationError:
-                raise
-            except Exception as exc:  # noqa: BLE001 - any failure here is a perception failure
-                raise PerceptionError(f"{perception.name} failed on frame {frame.seq}: "
-                                      f"{exc.__class__.__name__}: {exc}") from exc
-            out.publish(track)
-    finally:
-        pool.shutdown(wait=False, cancel_futures=True)
+    await run_on_newest(frames, perception, out, "people")
 
 
 def status_line(t: float, cmd, track: PersonTrack | None, source: str, pose=None) -> str:

@@ -42,20 +42,28 @@ async def run_obstacle_perception(frames: Latest[Frame], model: ObstacleModel,
     result stamped with the frame's capture time, so its age counts from the camera. Whether
     the numbers make sense is the safety supervisor's call; a model that raises ends this
     task with a PerceptionError."""
+    await run_on_newest(frames, model, out, "inference" if model.threaded else None)
+
+
+async def run_on_newest(frames: Latest[Frame], work, out: Latest, thread: str | None) -> None:
+    """``out.publish(work(frame))`` for each newest frame, on a thread named ``thread`` (None:
+    inline, for work too cheap to hand over). A GroundstationError from ``work`` ends the task
+    as it is; anything else as a PerceptionError naming ``work.name`` and the frame."""
+    from ..errors import GroundstationError
     loop = asyncio.get_running_loop()
-    pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="inference") \
-        if model.threaded else None
+    pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix=thread) if thread \
+        else None
     seen = frames.version
     try:
         while True:
             frame = await frames.next(seen)
             seen = frames.version
             try:
-                result = await loop.run_in_executor(pool, model, frame) if pool else model(frame)
-            except PerceptionError:
+                result = await loop.run_in_executor(pool, work, frame) if pool else work(frame)
+            except GroundstationError:
                 raise
             except Exception as exc:  # noqa: BLE001 - any model failure is a perception failure
-                raise PerceptionError(f"{model.name} failed on frame {frame.seq}: "
+                raise PerceptionError(f"{work.name} failed on frame {frame.seq}: "
                                       f"{exc.__class__.__name__}: {exc}") from exc
             out.publish(result)
     finally:

@@ -1,0 +1,30 @@
+"""Training data and trainers for the perception networks."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import torch
+
+
+def state_path(out) -> Path:
+    """Where a trainer keeps its resumable state: beside the checkpoint, ``.state`` added."""
+    out = Path(out)
+    return out.with_name(out.name + ".state")
+
+
+def resume(path: Path, model, opt, wanted: bool) -> tuple[int, float, list]:
+    """(first epoch, best score, history) — from the state at ``path`` when ``wanted`` and it
+    exists (the model and optimizer loaded from it), else a fresh start."""
+    if not (wanted and path.exists()):
+        return 0, math.inf, []
+    st = torch.load(path, map_location="cpu", weights_only=True)
+    model.load_state_dict(st["model"])
+    opt.load_state_dict(st["opt"])
+    return st["epoch"], st["best"], json.loads(st["history"])
+
+
+def save_state(path: Path, model, opt, epoch: int, best: float, history: list) -> None:
+    torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "epoch": epoch,
+                "best": best, "history": json.dumps(history)}, path)

@@ -24,6 +24,7 @@ from torch.utils.data.distributed import DistributedSampler
 
 from ..errors import UsageError
 from ..perception import checkpoint
+from . import resume, save_state, state_path
 from ..perception.discretization import Discretization
 from ..perception.nsidora import NSIDORNet, TwoStreamNet, flow_input, ordinal_loss
 from .depth_data import DepthFrames
@@ -121,13 +122,8 @@ def train(args) -> dict:
         u = step / max(steps_total, 1)
         return args.lr * (u / 0.1 if u < 0.1 else 0.5 * (1 + math.cos(math.pi * (u - 0.1) / 0.9)))
     out = Path(args.out)
-    state_path = out.with_name(out.name + ".state")
-    start_epoch, best, history = 0, math.inf, []
-    if args.resume and state_path.exists():
-        st = torch.load(state_path, map_location="cpu", weights_only=True)
-        model.load_state_dict(st["model"])
-        opt.load_state_dict(st["opt"])
-        start_epoch, best, history = st["epoch"], st["best"], json.loads(st["history"])
+    state = state_path(out)
+    start_epoch, best, history = resume(state, model, opt, args.resume)
     show = rank == 0 and not args.quiet
     for epoch in range(start_epoch, args.epochs):
         if sampler is not None:
@@ -175,9 +171,7 @@ def train(args) -> dict:
                 best = score
                 checkpoint.save(out, "two-stream" if kind == "two-stream" else "nsidora",
                                 model, config, _meta(args, record, history))
-            torch.save({"model": model.state_dict(), "opt": opt.state_dict(),
-                        "epoch": epoch + 1, "best": best,
-                        "history": json.dumps(history)}, state_path)
+            save_state(state, model, opt, epoch + 1, best, history)
             if not args.quiet:
                 print(f"epoch {epoch + 1}: loss {record['train_loss']:.4f}, "
                       f"val decision RMSE {metrics['decision_rmse_m']:.3f} m, danger F1 "

@@ -12,7 +12,6 @@ beside it.
 from __future__ import annotations
 
 import datetime
-import json
 import math
 import os
 import sys
@@ -25,6 +24,7 @@ import torch
 
 from ..errors import UsageError
 from ..perception import checkpoint
+from . import resume, save_state, state_path
 from ..perception.heading import (HeadingNet, metrics, mirror, random_triplets,
                                   supervised_loss, temporal_triplet_loss, unit)
 from .heading_data import CROP, MARGIN, HeadingCrops
@@ -112,13 +112,9 @@ def train(args) -> dict:
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     steps_total = args.epochs * per_epoch
     out = Path(args.out)
-    state_path = out.with_name(out.name + ".state")
-    start_epoch, best, history = 0, math.inf, []
-    if args.resume and state_path.exists():
-        st = torch.load(state_path, map_location="cpu", weights_only=True)
-        model.load_state_dict(st["model"])
-        opt.load_state_dict(st["opt"])
-        start_epoch, best, history = st["epoch"], st["best"], json.loads(st["history"])
+    state = state_path(out)
+    start_epoch, best, history = resume(state, model, opt, args.resume)
+    if start_epoch:
         rng = np.random.default_rng([args.seed, start_epoch])
     show = not args.quiet
     ssl = args.estimator == "ssl"
@@ -176,8 +172,7 @@ def train(args) -> dict:
             best = m["mse"]
             checkpoint.save(out, "heading", model, config, _meta(args, record, history, len(data),
                                                                  len(labeled)))
-        torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "epoch": epoch + 1,
-                    "best": best, "history": json.dumps(history)}, state_path)
+        save_state(state, model, opt, epoch + 1, best, history)
         if show:
             print(f"epoch {epoch + 1}: loss {record['train_loss']:.4f}, val MSE {m['mse']:.4f}, "
                   f"AngleDiff {m['angle_diff_rad']:.3f} rad, Acc {100 * m['acc']:.1f} %, "
