@@ -435,13 +435,19 @@ def cmd_train_depth(args) -> int:
     return 0
 
 
-def cmd_eval_depth(args) -> int:
-    from .training.eval_depth import run
+def _evaluation(module: str):
+    """An ``eval`` command: ``training.<module>.run(args)`` prints its table; --json adds the
+    result as the last line."""
+    def command(args) -> int:
+        import importlib
+        result = importlib.import_module(f".training.{module}", __package__).run(args)
+        if args.json:
+            print(json.dumps(result))
+        return 0
+    return command
 
-    result = run(args)
-    if args.json:
-        print(json.dumps(result))
-    return 0
+
+cmd_eval_depth = _evaluation("eval_depth")
 
 
 def cmd_train_heading(args) -> int:
@@ -454,13 +460,7 @@ def cmd_train_heading(args) -> int:
     return 0
 
 
-def cmd_eval_heading(args) -> int:
-    from .training.eval_heading import run
-
-    result = run(args)
-    if args.json:
-        print(json.dumps(result))
-    return 0
+cmd_eval_heading = _evaluation("eval_heading")
 
 
 def cmd_eval_follow(args) -> int:

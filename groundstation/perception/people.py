@@ -15,6 +15,7 @@ sequence for the semi-supervised loss on real recordings.
 """
 from __future__ import annotations
 
+import abc
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,12 +35,13 @@ class Detection:
     score: float
 
 
-class PersonDetector:
+class PersonDetector(abc.ABC):
     """Frame (BGR) → person detections. ``name`` is shown in progress lines."""
     name = "detector"
 
+    @abc.abstractmethod
     def __call__(self, image: np.ndarray) -> list[Detection]:
-        raise NotImplementedError
+        """The people in ``image``, boxes in its pixels."""
 
 
 def _nms(boxes: list, scores: list, threshold: float, overlap: float = 0.45) -> list[Detection]:

@@ -28,3 +28,28 @@ def resume(path: Path, model, opt, wanted: bool) -> tuple[int, float, list]:
 def save_state(path: Path, model, opt, epoch: int, best: float, history: list) -> None:
     torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "epoch": epoch,
                 "best": best, "history": json.dumps(history)}, path)
+
+
+def read_labels(data, kind: str, required, row):
+    """The rows of ``data``/labels.csv (a data set of ``groundstation dataset <kind>``), each
+    made by ``row(fields)``, with one-line errors naming the file, the row and what to do."""
+    import csv
+
+    from ..errors import UsageError
+    path = Path(data) / "labels.csv"
+    if not path.exists():
+        raise UsageError(f"{data}: no labels.csv here; make a set with `groundstation dataset "
+                         f"{kind} --out {data}`")
+    rows = []
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        missing = set(required) - set(reader.fieldnames or ())
+        if missing:
+            raise UsageError(f"{path}: missing columns {sorted(missing)} (need at least "
+                             f"{', '.join(required)})")
+        for i, r in enumerate(reader):
+            try:
+                rows.append(row(r))
+            except (ValueError, KeyError) as e:
+                raise UsageError(f"{path}: row {i + 2}: {e}") from None
+    return rows

@@ -193,25 +193,11 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
 
 
 def read_rows(data: Path) -> list[Row]:
-    path = Path(data) / "labels.csv"
-    if not path.exists():
-        raise UsageError(f"{data}: no labels.csv here; make a set with `groundstation dataset "
-                         f"depth --out {data}`")
-    rows = []
-    with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
-        missing = set(FIELDS) - set(reader.fieldnames or ())
-        if missing:
-            raise UsageError(f"{path}: missing columns {sorted(missing)}")
-        for i, r in enumerate(reader):
-            try:
-                rows.append(Row(r["frame"], int(r["flight"]), int(r["seq"]), float(r["t"]),
-                                r["map"], int(r["world_seed"]), float(r["x"]), float(r["y"]),
-                                float(r["z"]), float(r["yaw"]), float(r["left"]),
-                                float(r["centre"]), float(r["right"])))
-            except (ValueError, KeyError) as e:
-                raise UsageError(f"{path}: row {i + 2}: {e}") from None
-    return rows
+    from . import read_labels
+    return read_labels(data, "depth", FIELDS, lambda r: Row(
+        r["frame"], int(r["flight"]), int(r["seq"]), float(r["t"]), r["map"],
+        int(r["world_seed"]), float(r["x"]), float(r["y"]), float(r["z"]), float(r["yaw"]),
+        float(r["left"]), float(r["centre"]), float(r["right"])))
 
 
 class DepthFrames:

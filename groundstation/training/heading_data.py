@@ -207,28 +207,13 @@ class Row:
 
 
 def read_rows(data: Path) -> list[Row]:
-    path = Path(data) / "labels.csv"
-    if not path.exists():
-        raise UsageError(f"{data}: no labels.csv here; make a set with `groundstation dataset "
-                         f"heading --out {data}`")
-    rows = []
-    with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
-        missing = {"crop", "actor", "seq", "heading_rad"} - set(reader.fieldnames or ())
-        if missing:
-            raise UsageError(f"{path}: missing columns {sorted(missing)} (need at least crop, "
-                             f"actor, seq, heading_rad)")
-        for i, r in enumerate(reader):
-            try:
-                rows.append(Row(r["crop"], int(r["actor"]), int(r["seq"]),
-                                float(r.get("t") or 0), r.get("map") or "",
-                                int(r.get("world_seed") or 0),
-                                float(r["heading_rad"]) if r["heading_rad"] else math.nan,
-                                float(r.get("bearing_rad") or 0), float(r.get("distance_m") or 0),
-                                float(r.get("camera_z") or 0)))
-            except (ValueError, KeyError) as e:
-                raise UsageError(f"{path}: row {i + 2}: {e}") from None
-    return rows
+    from . import read_labels
+    return read_labels(data, "heading", ("crop", "actor", "seq", "heading_rad"), lambda r: Row(
+        r["crop"], int(r["actor"]), int(r["seq"]), float(r.get("t") or 0), r.get("map") or "",
+        int(r.get("world_seed") or 0),
+        float(r["heading_rad"]) if r["heading_rad"] else math.nan,  # empty: unlabeled
+        float(r.get("bearing_rad") or 0), float(r.get("distance_m") or 0),
+        float(r.get("camera_z") or 0)))
 
 
 class HeadingCrops:
