@@ -17,6 +17,13 @@ from . import __version__
 from .errors import CameraError, GroundstationError, UsageError
 
 
+def _multiple_of_16(text: str) -> int:
+    v = _positive_int(text)
+    if v % 16:
+        raise argparse.ArgumentTypeError(f"{text}: give a multiple of 16")
+    return v
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -140,7 +147,10 @@ def cmd_map_generate(args) -> int:
     from .mapgen import generate
     from .maps import parse_map
 
-    doc = generate(args.seed, args.places)
+    if args.widths and not 0.8 <= args.widths[0] <= args.widths[1] <= 20:
+        raise UsageError(f"--widths {args.widths[0]:g} {args.widths[1]:g}: give LO HI in metres "
+                         "with 0.8 ≤ LO ≤ HI ≤ 20")
+    doc = generate(args.seed, args.places, widths=tuple(args.widths) if args.widths else None)
     m = parse_map(doc, args.out)
     out = Path(args.out)
     tmp = out.with_name(out.name + ".tmp")
@@ -299,10 +309,10 @@ def cmd_follow(args) -> int:
 
 def _people_perception(args, heading, focal_px: float):
     from .perception.heading import HeadingEstimator
-    from .perception.people import HogDetector, OnnxDetector, PersonPerception
+    from .perception.people import PersonPerception, make_detector
 
-    det = HogDetector() if args.detector == "hog" else OnnxDetector(args.detector)
-    return PersonPerception(det, HeadingEstimator(heading) if heading else None, focal_px)
+    return PersonPerception(make_detector(args.detector),
+                            HeadingEstimator(heading) if heading else None, focal_px)
 
 
 def _follow_real(args, m, model, heading) -> int:
@@ -418,8 +428,29 @@ def cmd_dataset_heading(args) -> int:
     with tqdm(total=args.crops, initial=have, unit="crop", desc="rendering",
               disable=args.quiet) as bar:
         n = generate(out, args.maps, args.crops, args.seed, progress=bar.update,
-                     seq_frames=seq)
+                     seq_frames=seq, balance=args.balance)
     print(f"{out}: {n} person crops with heading labels (labels.csv, crops/)")
+    return 0
+
+
+def cmd_dataset_people(args) -> int:
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from .training.people_data import generate, read_frames
+
+    out = Path(args.out)
+    have = len(read_frames(out)[0]) if (out / "frames.csv").exists() else 0
+    if have >= args.frames:
+        print(f"{out}: already has {have} frames")
+        return 0
+    with tqdm(total=args.frames, initial=have, unit="frame", desc="rendering",
+              disable=args.quiet) as bar:
+        n = generate(out, args.maps, args.frames, args.seed, progress=bar.update)
+    names, boxes = read_frames(out)
+    print(f"{out}: {n} frames, {sum(len(b) for b in boxes.values())} people boxed "
+          f"(frames.csv, boxes.csv, frames/)")
     return 0
 
 
@@ -461,6 +492,40 @@ def cmd_train_heading(args) -> int:
 
 
 cmd_eval_heading = _evaluation("eval_heading")
+
+
+def cmd_train_people(args) -> int:
+    from .training.train_people import train
+
+    best = train(args)
+    print(f"{args.out}: best checkpoint (epoch {best['epoch']}, highest validation AP50 "
+          f"{100 * best['val_ap50']:.1f} %); precision {100 * best['val_precision']:.1f} %, "
+          f"recall {100 * best['val_recall']:.1f} % at its threshold")
+    return 0
+
+
+def cmd_eval_people(args) -> int:
+    from .evaluation.people import score_detector
+    from .perception.people import make_detector
+    from .training.people_data import PeopleFrames
+
+    frames = PeopleFrames(args.data)
+    results = {}
+    print(f"{args.data}: {len(frames)} frames, {sum(len(b) for b in frames.boxes)} people")
+    print(f"  {'detector':<28} {'AP50':>6} {'prec.':>6} {'recall':>6} {'far':>5} {'mid':>5} "
+          f"{'near':>5} {'false/frame':>11} {'frames/s':>9}")
+    for name in args.detector:
+        r = score_detector(make_detector(name), frames)
+        results[name] = r
+
+        def pct(v):
+            return "  n/a" if v is None else f"{100 * v:5.0f}"
+        print(f"  {name:<28} {100 * r['ap50']:6.1f} {100 * r['precision']:6.1f} "
+              f"{100 * r['recall']:6.1f} {pct(r['recall_far'])} {pct(r['recall_mid'])} "
+              f"{pct(r['recall_near'])} {r['false_alarms_per_frame']:11.2f} {r['fps']:9.0f}")
+    if args.json:
+        print(json.dumps(results))
+    return 0
 
 
 def cmd_eval_follow(args) -> int:
@@ -579,7 +644,7 @@ def cmd_bench(args) -> int:
         "planner": ("timing the planner on generated maps (about 10 s)", lambda m: m.run()),
         "render": ("timing the simulated world (about 5 s)", lambda m: m.run()),
         "pipeline": ("following a simulated walker in real time (about 30 s)",
-                     lambda m: m.run()),
+                     lambda m: m.run(detector=args.detector)),
         "link": ("measuring the link (about 30 s)",
                  lambda m: m.run(seconds=args.seconds, connects=args.connects)),
     }
@@ -597,6 +662,22 @@ def cmd_bench(args) -> int:
 
 
 # ---------------------------------------------------------------------- parser
+def _dataset_parser(dataset_sub, kind: str, help: str, description: str, count: str,
+                    default: int, what: str):
+    """A ``dataset <kind>`` parser with the arguments every kind has: --out, --maps,
+    the count (``count``), --seed, --quiet."""
+    p = dataset_sub.add_parser(kind, help=help, description=description)
+    p.add_argument("--out", required=True, metavar="DIR", help="where to write the set")
+    p.add_argument("--maps", nargs="+", default=["maps/lab.yaml", "maps/office.yaml"],
+                   metavar="FILE", help=f"maps to {what} (default lab and office)")
+    names = [f"--{count}"] + (["--frames"] if count != "frames" else [])
+    p.add_argument(*names, dest=count, type=_positive_int, default=default,
+                   help=f"{count} in the set (default {default})")
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
 def _group(sub, name: str, help: str, metavar: str):
     """A command with sub-commands (``sim serve``, ``train depth`` …): alone, it prints help."""
     group = sub.add_parser(name, help=help)
@@ -658,6 +739,9 @@ def build_parser() -> argparse.ArgumentParser:
     mgen.add_argument("--places", type=_positive_int, default=16,
                       help="about how many places (default 16)")
     mgen.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    mgen.add_argument("--widths", type=float, nargs=2, metavar=("LO", "HI"),
+                      help="corridor widths drawn from LO..HI m (default: 1.2–3 m as in "
+                           "buildings; 4 7 makes halls, for heading crops seen from the side)")
     mgen.set_defaults(func=cmd_map_generate)
 
     fly = sub.add_parser(
@@ -764,44 +848,41 @@ def build_parser() -> argparse.ArgumentParser:
     follow.set_defaults(func=cmd_follow)
 
     dataset_sub = _group(sub, "dataset", "make training data in the simulator", "KIND")
-    ddepth = dataset_sub.add_parser(
-        "depth", help="frames with left/centre/right obstacle distances",
-        description="Render frames along randomized flights (positions, headings, heights, "
-                    "obstacles, people, textures, lights, camera artefacts) with the three "
-                    "window labels. Resumable: run again with a larger --frames to add more.")
-    ddepth.add_argument("--out", required=True, metavar="DIR", help="where to write the set")
-    ddepth.add_argument("--maps", nargs="+", default=["maps/lab.yaml", "maps/office.yaml"],
-                        metavar="FILE", help="maps to fly in (default lab and office)")
-    ddepth.add_argument("--frames", type=_positive_int, default=10000,
-                        help="frames in the set (default 10000)")
-    ddepth.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    ddepth.add_argument("--quiet", action="store_true", help="no progress bar")
+    ddepth = _dataset_parser(
+        dataset_sub, "depth", "frames with left/centre/right obstacle distances",
+        "Render frames along randomized flights (positions, headings, heights, obstacles, "
+        "people, textures, lights, camera artefacts) with the three window labels. Resumable: "
+        "run again with a larger --frames to add more.", "frames", 10000, "fly in")
     ddepth.set_defaults(func=cmd_dataset_depth)
-    dheading = dataset_sub.add_parser(
-        "heading", help="person crops with their walking direction",
-        description="Render crops of walking people (varied bodies, clothes, skin and hair, "
-                    "buildings and lights, distances 1.4-5 m, camera heights 0.4-2 m, the "
-                    "person anywhere across the view, partial occlusion by other walkers, "
-                    "analog-video artefacts), labelled with the heading in the thesis's "
-                    "convention (E = 0, N = pi/2, relative to the camera), in ordered "
-                    "per-actor sequences at 5 frames/s for the semi-supervised loss. "
-                    "Resumable: run again with a larger --crops to add more.")
-    dheading.add_argument("--out", required=True, metavar="DIR", help="where to write the set")
-    dheading.add_argument("--maps", nargs="+", default=["maps/lab.yaml", "maps/office.yaml"],
-                          metavar="FILE", help="maps to walk in (default lab and office)")
-    dheading.add_argument("--crops", "--frames", type=_positive_int, default=5000,
-                          help="crops in the set (default 5000)")
+    dheading = _dataset_parser(
+        dataset_sub, "heading", "person crops with their walking direction",
+        "Render crops of walking people (varied bodies, clothes, skin and hair, buildings and "
+        "lights, distances 1.4-5 m, camera heights 0.4-2 m, the person anywhere across the "
+        "view, partial occlusion by other walkers, analog-video artefacts), labelled with the "
+        "heading in the thesis's convention (E = 0, N = pi/2, relative to the camera), in "
+        "ordered per-actor sequences at 5 frames/s for the semi-supervised loss; the 8 "
+        "compass directions the crops show are balanced (halls from `map generate --widths "
+        "4 7` give the side views). Resumable: run again with a larger --crops to add more.",
+        "crops", 5000, "walk in")
     dheading.add_argument("--people", type=_positive_int,
                           help="simulated people (actors) to spread the crops over (default: "
                                "one per --sequence crops)")
     dheading.add_argument("--sequence", type=_positive_int, default=32,
                           help="crops per actor's sequence (default 32)")
+    dheading.add_argument("--no-balance", dest="balance", action="store_false",
+                          help="keep the views corridors give (mostly front and back) instead "
+                               "of flattening the 8 compass directions the crops show: for "
+                               "test sets that should look like flying")
     dheading.add_argument("--from-video", metavar="FILE",
                           help="instead of rendering: unlabeled per-person sequences from a "
                                "recording (HOG detector + tracker, 5 frames/s)")
-    dheading.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    dheading.add_argument("--quiet", action="store_true", help="no progress bar")
     dheading.set_defaults(func=cmd_dataset_heading)
+    dpeople = _dataset_parser(
+        dataset_sub, "people", "frames with every person's box, for the learned detector",
+        "Render FPV frames (256x160, analog artefacts) near walking people and anywhere in "
+        "the building, with each visible person's exact box (frames.csv, boxes.csv, "
+        "frames/). Resumable by whole worlds.", "frames", 5000, "render in")
+    dpeople.set_defaults(func=cmd_dataset_people)
 
     train_sub = _group(sub, "train", "train a network on recorded or rendered data", "KIND")
     tdepth = train_sub.add_parser(
@@ -869,7 +950,44 @@ def build_parser() -> argparse.ArgumentParser:
     theading.add_argument("--quiet", action="store_true", help="no progress bar")
     theading.set_defaults(func=cmd_train_heading)
 
+    tpeople = train_sub.add_parser(
+        "people", help="the learned person detector (CenterNet, one class)",
+        description="Train the person detector of perception/people_net.py on people sets. "
+                    "Keeps the checkpoint with the best validation AP50 at --out and a "
+                    "resumable state at --out.state.")
+    tpeople.add_argument("--data", nargs="+", required=True, metavar="DIR",
+                         help="set(s) made by `groundstation dataset people`")
+    tpeople.add_argument("--val", required=True, metavar="DIR", help="validation set")
+    tpeople.add_argument("--out", required=True, metavar="FILE", help="checkpoint to write")
+    tpeople.add_argument("--width", type=_multiple_of_16, default=16,
+                         help="channels of the first stage, a multiple of 16 (16): torch "
+                              "2.13's channels-last backward crashes with 8 or 12 here")
+    tpeople.add_argument("--epochs", type=_positive_int, default=10)
+    tpeople.add_argument("--steps-per-epoch", type=int, default=0,
+                         help="steps per epoch (default: one pass over the frames)")
+    tpeople.add_argument("--batch", type=_positive_int, default=32)
+    tpeople.add_argument("--lr", type=_number(1e-6, 1.0, above_low=True), default=2e-3)
+    tpeople.add_argument("--seed", type=int, default=0)
+    tpeople.add_argument("--no-augment", dest="augment", action="store_false")
+    tpeople.add_argument("--threads", type=int, default=0,
+                         help="torch threads (default: all cores)")
+    tpeople.add_argument("--resume", action="store_true", help="continue from --out.state")
+    tpeople.add_argument("--quiet", action="store_true", help="no progress bar")
+    tpeople.set_defaults(func=cmd_train_people)
+
     eval_sub = _group(sub, "eval", "evaluate a trained network", "KIND")
+    epeople = eval_sub.add_parser(
+        "people", help="person detectors side by side on a people set",
+        description="AP at IoU 0.5, precision and recall at each detector's threshold, recall "
+                    "by box height (far < 30 px, mid, near >= 80 px), false alarms per frame, "
+                    "batch-1 frames/s with preprocessing.")
+    epeople.add_argument("--data", required=True, metavar="DIR",
+                         help="a set made by `groundstation dataset people`")
+    epeople.add_argument("--detector", nargs="+", default=["people", "hog"],
+                         metavar="people|hog|FILE.pt|FILE.onnx",
+                         help="detectors to score (default: the shipped one and HOG)")
+    epeople.add_argument("--json", action="store_true", help="last line: one JSON object")
+    epeople.set_defaults(func=cmd_eval_people)
     edepth = eval_sub.add_parser(
         "depth", help="the NSIDORA paper's metrics on a data set",
         description="Danger/safe accuracy, precision, recall, F1; decision-area RMSE; RMSE over "
@@ -981,6 +1099,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="connections to time (default 5)")
     bench.add_argument("--threads", type=_positive_int, default=1,
                        help="perception: CPU threads for inference (default 1, as in flight)")
+    bench.add_argument("--detector", default="people", metavar="people|hog|FILE",
+                       help="pipeline: the person detector (default people, the shipped one)")
     bench.set_defaults(func=cmd_bench)
     return p
 

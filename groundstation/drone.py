@@ -117,6 +117,7 @@ class Drone:
         self.airborne = False
         self.bad_telemetry = 0  # log packets dropped for non-finite values
         self._hover = HoverSetpoint(0.0)
+        self._changed: asyncio.Event | None = None  # set_hover → the stream sends at once
         self._stream_task: asyncio.Task | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._lost: asyncio.Event | None = None
@@ -315,17 +316,24 @@ class Drone:
             raise FlightError(f"take-off did not reach {height:.2f} m (at {pose.z:.2f} m): "
                               f"check the propellers and the battery")
         self._hover = HoverSetpoint(self._loop.time(), 0.0, 0.0, 0.0, height)
+        self._changed = asyncio.Event()
         self._stream_task = asyncio.create_task(self._stream(), name="setpoint-stream")
         return pose
 
     def set_hover(self, vx: float = 0.0, vy: float = 0.0, yaw_rate: float = 0.0,
                   z: float | None = None) -> None:
-        """Change what the setpoint stream sends from its next tick on."""
+        """Change what the setpoint stream sends. In stream mode a changed setpoint goes out
+        at once (the stream's period starts again from it), so a command reaches the drone
+        within the time of one send, not of one stream period; in onboard mode from the
+        next segment on."""
         if not all(math.isfinite(v) for v in (vx, vy, yaw_rate)) or (
                 z is not None and not math.isfinite(z)):
             raise ValueError("hover setpoint values must be finite")
         z = self._hover.z if z is None else z
+        old = self._hover
         self._hover = HoverSetpoint(self._loop.time(), vx, vy, yaw_rate, z)
+        if self._changed is not None and (old.vx, old.vy, old.yaw_rate, old.z) != (vx, vy, yaw_rate, z):
+            self._changed.set()
 
     @property
     def hover(self) -> HoverSetpoint:
@@ -336,8 +344,10 @@ class Drone:
             return await self._fly_onboard()
         loop, period = self._loop, 1.0 / self.rate_hz
         deadline = loop.time()
+        changed = self._changed
         while True:
             sp = self._hover
+            changed.clear()
             if self.cf.link is not None:
                 self.cf.commander.send_hover_setpoint(sp.vx, sp.vy, sp.yaw_rate, sp.z)
             self.send_times.append(loop.time())
@@ -346,7 +356,11 @@ class Drone:
             if delay < -period:  # fell behind (a stalled loop): re-anchor instead of bursting
                 deadline = loop.time()
                 delay = 0.0
-            await asyncio.sleep(max(delay, 0.0))
+            try:  # the period ends, or a new setpoint cuts it short
+                await asyncio.wait_for(changed.wait(), max(delay, 0.0))
+                deadline = loop.time()
+            except asyncio.TimeoutError:
+                pass
 
     async def _fly_onboard(self) -> None:
         """Chain linear on-board segments that follow the commanded hover velocity. The start

@@ -48,14 +48,16 @@ class FollowReport:
     caused: list[tuple[float, float]] = field(default_factory=list)
     send_times: list[float] = field(default_factory=list)
 
-    def latencies_s(self) -> list[float]:
-        """Frame capture → the first setpoint sent after the command it caused."""
+    def latencies_s(self, arrivals: dict | None = None) -> list[float]:
+        """Frame → the first setpoint sent after the command it caused: from the frame's
+        capture time, or with ``arrivals`` (capture time → when the frame was ready) from
+        when it reached the ground station."""
         import bisect
         out = []
         for frame_t, set_t in self.caused:
             i = bisect.bisect_left(self.send_times, set_t)
             if i < len(self.send_times):
-                out.append(self.send_times[i] - frame_t)
+                out.append(self.send_times[i] - (arrivals or {}).get(frame_t, frame_t))
         return out
 
     @property
@@ -115,8 +117,12 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
         period = 1.0 / CONTROL_HZ
         next_tick = next_line = loop.time()
         holding, last_frame = "", None
+        seen = tracks.version
         while loop.time() - t_takeoff < duration:
             now = loop.time()
+            tick = now >= next_tick - 1e-9  # else woken by a new person track
+            if tick:
+                next_tick += period
             check_tasks(tasks)
             pose, status, d = tm.pose_channel.value, tm.status_channel.value, distances.value
             link = tm.link_channel.value
@@ -139,18 +145,23 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
                 if track is not None and track.seen and track.t != last_frame:
                     last_frame = track.t
                     report.caused.append((track.t, loop.time()))
-                report.ticks += 1
-                if cmd.state == FOLLOWING and track is not None and track.seen:
-                    report.in_view_ticks += 1
-                    if cmd.range_m is not None:
-                        report.range_errors.append(abs(cmd.range_m - config.distance))
+                if tick:
+                    report.ticks += 1
+                    if cmd.state == FOLLOWING and track is not None and track.seen:
+                        report.in_view_ticks += 1
+                        if cmd.range_m is not None:
+                            report.range_errors.append(abs(cmd.range_m - config.distance))
                 if cmd.state != FOLLOWING and cmd.lost_s > config.land_after_s:
                     raise _Lost(cmd.lost_s, follower.range is not None)
                 if now >= next_line:
                     next_line = now + PROGRESS_EVERY_S
                     progress(status_line(now - t_takeoff, cmd, track, people.name, pose))
-            next_tick += period
-            await asyncio.sleep(max(0.0, next_tick - loop.time()))
+            # Event-driven: a new person track is acted on at once, not at the next tick.
+            seen = tracks.version
+            try:
+                await asyncio.wait_for(tracks.next(seen), max(0.0, next_tick - loop.time()))
+            except asyncio.TimeoutError:
+                pass
         report.send_times = list(drone.send_times)
         return report
 

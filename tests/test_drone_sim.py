@@ -152,6 +152,37 @@ def test_takeoff_hover_move_and_land(lockstep):
     assert not [e for e in sim.events if "crash" in e[1]]
 
 
+def test_stream_sends_a_changed_setpoint_at_once_and_keeps_its_rate(lockstep):
+    async def flight(uri, sim):
+        drone = await connected(uri, mode="stream", rate_hz=50.0)
+        loop = asyncio.get_running_loop()
+        try:
+            await drone.preflight()
+            await drone.takeoff(1.0)
+            await asyncio.sleep(0.5)
+            changes = []
+            for k in range(10):
+                await asyncio.sleep(0.0137)  # off the stream's 20 ms grid
+                changes.append(loop.time())
+                drone.set_hover(vx=0.02 * (k + 1))
+            await asyncio.sleep(0.3)
+            drone.set_hover(vx=0.2)  # the same again: nothing extra to send
+            same = loop.time()
+            await asyncio.sleep(0.3)
+            return changes, same, list(drone.send_times)
+        finally:
+            await drone.land()
+            await drone.disconnect()
+
+    (changes, same, sends), _ = lockstep(flight)
+    import bisect
+    for t in changes:  # each change went out within a millisecond
+        assert sends[bisect.bisect_left(sends, t)] - t < 0.001
+    steady = [b - a for a, b in zip(sends, sends[1:]) if a > changes[-1] + 0.01]
+    assert max(steady) == pytest.approx(0.02, abs=0.003)  # then back to 50 Hz
+    assert min(b - a for a, b in zip(sends, sends[1:]) if a >= same - 0.001) > 0.015
+
+
 def test_watchdog_levels_then_locks_when_stream_stops(lockstep):
     async def flight(uri, sim):
         drone = await connected(uri, mode="stream")

@@ -143,7 +143,7 @@ def test_table_3_1_and_3_2_at_192():
 @pytest.fixture(scope="module")
 def tiny_set(tmp_path_factory):
     out = tmp_path_factory.mktemp("heading") / "set"
-    n = hd.generate(out, [str(LAB)], 72, seed=5, seq_frames=12)
+    n = hd.generate(out, [str(LAB)], 72, seed=5, seq_frames=12, balance=False)
     assert n == 72
     return out
 
@@ -156,8 +156,20 @@ def test_dataset_format_and_loader(tiny_set):
         steps = [crops.rows[i].seq for i in seq]
         assert steps == sorted(steps) and len({crops.rows[i].actor for i in seq}) == 1
     # Resumable: asking for more adds to the set, numbering actors on.
-    n = hd.generate(tiny_set, [str(LAB)], 80, seed=5, seq_frames=12)
+    n = hd.generate(tiny_set, [str(LAB)], 80, seed=5, seq_frames=12, balance=False)
     assert n == 80 and len(hd.read_rows(tiny_set)) == 80
+
+
+def test_balanced_crops_show_every_direction(tmp_path):
+    """Side views are rare in corridors; the generator flattens the 8 compass bins."""
+    import yaml
+    from groundstation.mapgen import generate
+    hall = tmp_path / "hall.yaml"
+    hall.write_text(yaml.safe_dump(generate(3, 8, widths=(5.0, 6.0))))
+    hd.generate(tmp_path / "set", [str(hall)], 120, seed=4, seq_frames=12)
+    shown = np.bincount([hd._bin(r.heading + r.bearing) for r in hd.read_rows(tmp_path / "set")],
+                        minlength=8)
+    assert shown.sum() == 120 and shown.min() >= 8 and shown.max() <= 2.5 * shown.min()
 
 
 def test_a_users_own_crops_load(tmp_path):

@@ -201,3 +201,15 @@ def test_map_generate_to_an_unwritable_place_is_one_line(tmp_path, capsys):
     assert cli.main(["map", "generate", "--out", str(tmp_path / "no" / "such" / "m.yaml")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "cannot write the map" in err
+
+
+def test_generated_halls_have_the_widths_asked_for(tmp_path):
+    from groundstation import cli
+    from groundstation.mapgen import generate
+    doc = generate(3, 10, widths=(4.0, 7.0))
+    assert all(4.0 <= c["width"] <= 7.0 for c in doc["corridors"])
+    assert "--widths 4 7" in doc["description"]
+    assert cli.main(["map", "generate", "--out", str(tmp_path / "h.yaml"), "--widths", "4", "7"]) == 0
+    assert load_map(tmp_path / "h.yaml").corridors[0].width >= 4.0
+    assert cli.main(["map", "generate", "--out", str(tmp_path / "x.yaml"), "--widths", "5", "3"]) == 2
+    assert not (tmp_path / "x.yaml").exists()

@@ -52,7 +52,7 @@ def save(path: str | Path, arch: str, model: torch.nn.Module, config: dict,
 def load(path: str | Path, expect: str | None = None) -> tuple[torch.nn.Module, dict]:
     """The model (eval mode) and the checkpoint dict, or a CheckpointError saying what is wrong
     with the file and what to do."""
-    for module in (".nsidora", ".heading"):  # registers the architectures that ship
+    for module in (".nsidora", ".heading", ".people_net"):  # registers the architectures that ship
         importlib.import_module(module, __package__)
 
     path = Path(path)

@@ -98,6 +98,49 @@ class HogDetector(PersonDetector):
         return _nms(boxes, scores, self.threshold)
 
 
+class LearnedDetector(PersonDetector):
+    """Our own person detector (``perception.people_net``, a checkpoint made by ``groundstation
+    train people``), batch-1 through the fastest runtime here; frames of another size are
+    resized to its 256×160 and the boxes scaled back."""
+
+    def __init__(self, path, threshold: float = 0.35, backend: str = "auto", threads: int = 1):
+        import torch
+
+        from . import checkpoint, runtime
+        from .people_net import HEIGHT, WIDTH
+        model, ck = checkpoint.load(path, expect="people")
+        self.threshold = float(ck.get("meta", {}).get("threshold", threshold))
+        self._run, self.backend = runtime.compile(model, (torch.zeros(1, 3, HEIGHT, WIDTH),),
+                                                  backend, threads)
+        self.name = f"people:{Path(str(path)).name}"
+
+    def __call__(self, image: np.ndarray) -> list[Detection]:
+        from .people_net import HEIGHT, WIDTH, decode
+        h, w = image.shape[:2]
+        if (w, h) != (WIDTH, HEIGHT):
+            image = cv2.resize(image, (WIDTH, HEIGHT), interpolation=cv2.INTER_AREA)
+        out = self._run(np.ascontiguousarray(image))[0]
+        return [Detection(box, score) for box, score in
+                decode(out, self.threshold, scale=(w / WIDTH, h / HEIGHT))]
+
+
+def make_detector(name: str) -> PersonDetector:
+    """What ``--detector`` names: "people" (the shipped learned detector), "hog", a
+    checkpoint of ``train people`` (.pt) or an ONNX SSD/YOLO file (.onnx). The simulator's
+    oracle is made by the dry run itself."""
+    if name == "hog":
+        return HogDetector()
+    if name == "people":
+        shipped = Path(__file__).resolve().parent.parent.parent / "models" / "people.pt"
+        if not shipped.is_file():
+            raise UsageError(f"{shipped}: the shipped person detector is missing; make it with "
+                             f"`groundstation train people` or pass --detector hog")
+        return LearnedDetector(shipped)
+    if name.endswith(".pt"):
+        return LearnedDetector(name)
+    return OnnxDetector(name)
+
+
 class OnnxDetector(PersonDetector):
     """A user's ONNX person detector through OpenCV's DNN module. Understood outputs:
     SSD-style rows ``[image, class, score, x0, y0, x1, y1]`` (normalized corners, as

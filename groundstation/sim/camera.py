@@ -8,6 +8,7 @@ lockstep clock that work holds simulated time, so a frame shows the world at its
 from __future__ import annotations
 
 import asyncio
+import collections
 import concurrent.futures
 import contextlib
 import math
@@ -75,6 +76,9 @@ class SimCamera(FrameSource):
         self._task: asyncio.Task | None = None
         self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="render")
         self.render_s: list[float] = []  # wall time per frame (render + artefacts)
+        # (capture time, when the picture was ready): a real receiver's frame arrives when
+        # it is ready; the render stands in for the camera and the 5.8 GHz link
+        self.arrivals: collections.deque[tuple[float, float]] = collections.deque(maxlen=100_000)
         self.fault: str | None = None  # injected: "freeze", "black" or "disconnect"
         self.people_truth = people_truth  # attach the exact person views (the oracle detector)
         self._people: tuple = ()
@@ -116,6 +120,7 @@ class SimCamera(FrameSource):
                 image = np.zeros_like(image)
             last = image
             self.render_s.append(took)
+            self.arrivals.append((t, loop.time()))
             self.count += 1
             self._note_picture(t, image)
             self.frames.publish(Frame(t, image, self.count, self.name,

@@ -134,6 +134,7 @@ class FollowRunResult:
     # t, drone x, y, person x, y (truth)
     sim_time_s: float = 0.0
     wall_s: float = 0.0
+    arrivals: dict = field(default_factory=dict)  # frame capture time → when it was ready
 
 
 def follow_walk(m: CorridorMap, rng, legs: int = 4, lead_m: float = 2.2, min_m: float = 8.0):
@@ -176,7 +177,7 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
     from ..control.follow import FollowConfig
     from ..following import follow_person
     from ..perception.heading import HeadingEstimator
-    from ..perception.people import HogDetector, OnnxDetector, OracleDetector, PersonPerception
+    from ..perception.people import OracleDetector, PersonPerception, make_detector
 
     wall0 = time.monotonic()
     rng = np.random.default_rng([seed, 23])
@@ -192,8 +193,7 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
     uri = register(sim, f"follow-{seed}")
     cam = SimCamera(world, sim, fps=fps, artefacts=artefacts, seed=seed,
                     people_truth=detector == "oracle")
-    det = OracleDetector() if detector == "oracle" else HogDetector() if detector == "hog" \
-        else OnnxDetector(detector)
+    det = OracleDetector() if detector == "oracle" else make_detector(detector)
     est = HeadingEstimator(heading_model) if heading_model else None
     people = PersonPerception(det, est, world.camera.focal_px)
     walk_s = person.length / speed
@@ -210,7 +210,11 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
                 t = loop.time()
                 trajectory.append((round(t, 3), b.x, b.y, px, py))
                 if start_after <= t <= start_after + walk_s:
-                    views = [v for v in world.person_views(b.x, b.y, b.z, b.yaw) if v.index == 0]
+                    # In real time off the loop: the world's lock is held while it renders,
+                    # and this truth-keeping must not delay the ground station it measures.
+                    views = await asyncio.to_thread(world.person_views, b.x, b.y, b.z, b.yaw) \
+                        if realtime else world.person_views(b.x, b.y, b.z, b.yaw)
+                    views = [v for v in views if v.index == 0]
                     seen = bool(views and views[0].visible and b.z > 0.3)
                     in_view.append(seen)
                     if seen:
@@ -232,4 +236,4 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
     return FollowRunResult(report, error, float(np.mean(in_view)) if in_view else 0.0,
                            float(np.mean(errors)) if errors else math.inf, int(sim.crashed),
                            sim.crash_reason, person.length, trajectory, sim.t,
-                           time.monotonic() - wall0)
+                           time.monotonic() - wall0, dict(cam.arrivals))

@@ -30,15 +30,15 @@ def save_state(path: Path, model, opt, epoch: int, best: float, history: list) -
                 "best": best, "history": json.dumps(history)}, path)
 
 
-def read_labels(data, kind: str, required, row):
-    """The rows of ``data``/labels.csv (a data set of ``groundstation dataset <kind>``), each
+def read_labels(data, kind: str, required, row, file: str = "labels.csv"):
+    """The rows of ``data``/``file`` (a data set of ``groundstation dataset <kind>``), each
     made by ``row(fields)``, with one-line errors naming the file, the row and what to do."""
     import csv
 
     from ..errors import UsageError
-    path = Path(data) / "labels.csv"
+    path = Path(data) / file
     if not path.exists():
-        raise UsageError(f"{data}: no labels.csv here; make a set with `groundstation dataset "
+        raise UsageError(f"{data}: no {file} here; make a set with `groundstation dataset "
                          f"{kind} --out {data}`")
     rows = []
     with path.open(newline="") as fh:

@@ -78,6 +78,14 @@ def random_walk(m: CorridorMap, rng: np.random.Generator, legs: int = 8) -> list
     return path
 
 
+def walking_world(m: CorridorMap, world_seed: int, rng: np.random.Generator):
+    """A MapWorld of ``m`` with WALKERS_PER_WORLD people on random routes at 0.6–1.5 m/s."""
+    from ..sim.world import MapWorld
+    people = [(random_walk(m, rng), float(rng.uniform(0.6, 1.5)))
+              for _ in range(WALKERS_PER_WORLD)]
+    return MapWorld(m, world_seed, people=people)
+
+
 @dataclass
 class _Orbit:
     """Where the camera is relative to its walker: slowly varying polar offset."""
@@ -93,12 +101,23 @@ class _Orbit:
         self.bearing = float(np.clip(self.bearing + rng.normal(0, 0.08), -0.6, 0.6))
 
 
+def _bin(alpha: float) -> int:
+    """One of 8 compass bins (E = 0, NE = 1, … counter-clockwise)."""
+    return int(round(alpha / (math.pi / 4))) % 8
+
+
 def generate(out: Path, maps: list[str], crops: int, seed: int, progress=None,
-             seq_frames: int = SEQ_FRAMES) -> int:
+             seq_frames: int = SEQ_FRAMES, balance: bool = True) -> int:
     """Render ``crops`` labelled crops into ``out`` (resumable: existing rows are kept and
-    actors continue their numbering). Returns the number of crops in the set."""
+    actors continue their numbering). Returns the number of crops in the set.
+
+    ``balance`` flattens the histogram of the angle the crops show (the 8 compass bins of the
+    heading relative to the ray): each walker's camera starts where the rarest bin is seen,
+    and a frame whose bin is already over-full is skipped before it is rendered. Corridors
+    otherwise give mostly front and back views (E and W were 5 % each) and a network then
+    never learns left from right. ``balance=False`` keeps the views a corridor gives (test
+    sets that should look like flying)."""
     from ..sim.camera import Artefacts
-    from ..sim.world import MapWorld
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "crops").mkdir(exist_ok=True)
@@ -108,18 +127,18 @@ def generate(out: Path, maps: list[str], crops: int, seed: int, progress=None,
     actor = (rows[-1].actor + 1) if rows else 0
     loaded = [load_map(p) for p in maps]
     rng = np.random.default_rng([seed, done, 17])
+    shown = np.zeros(8)
+    for r in rows:
+        if not math.isnan(r.heading):
+            shown[_bin(r.heading + r.bearing)] += 1
     new_file = not labels.exists()
     with labels.open("a", newline="") as fh:
         writer = csv.writer(fh)
         if new_file:
             writer.writerow(FIELDS)
         while done < crops:
-            mi = int(rng.integers(len(loaded)))
-            m = loaded[mi]
-            wseed = int(seed * 100_000 + actor)
-            people = [(random_walk(m, rng), float(rng.uniform(0.6, 1.5)))
-                      for _ in range(WALKERS_PER_WORLD)]
-            world = MapWorld(m, wseed, people=people)
+            mi, wseed = int(rng.integers(len(loaded))), int(seed * 100_000 + actor)
+            m, world = loaded[mi], walking_world(loaded[mi], wseed, rng)
             cam = world.camera
             try:
                 for who in range(WALKERS_PER_WORLD):
@@ -131,6 +150,10 @@ def generate(out: Path, maps: list[str], crops: int, seed: int, progress=None,
                                           chroma_offset=int(rng.integers(0, 3)), dropout=0.0)
                     orbit = _Orbit(float(rng.uniform(1.5, 4.0)), float(rng.uniform(-math.pi, math.pi)),
                                    float(rng.uniform(0.5, 1.8)), float(rng.uniform(-0.5, 0.5)))
+                    if balance:  # start where the rarest view is seen (angle = −α − π/2)
+                        want = int(rng.choice(np.flatnonzero(shown == shown.min())))
+                        alpha = want * math.pi / 4 + float(rng.uniform(-math.pi / 8, math.pi / 8))
+                        orbit.angle = wrap(-alpha - math.pi / 2)
                     t0 = float(rng.uniform(0, 120))
                     k = 0
                     for n in range(seq_frames * 3):  # frames where the camera cannot stand are skipped
@@ -165,13 +188,18 @@ def generate(out: Path, maps: list[str], crops: int, seed: int, progress=None,
                             continue  # too small or cut to a sliver by the edge
                         if (v.box[1] <= 0.5 or v.box[3] >= cam.height - 0.5) and rng.random() < 0.8:
                             continue  # mostly whole people: cut at the top or bottom only now and then
+                        label = camera_heading(walk, math.radians(yaw))
+                        bearing = box_bearing(v.box, cam.width, cam.focal_px)
+                        b = _bin(label + bearing)
+                        if balance and shown[b] > 1.2 * shown.min() + 24:
+                            continue  # this view is over-full: skip it before rendering
                         rgb = world.render(cx, cy, z, yaw, pitch, roll)
                         image = artefacts.apply(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), rng)
                         # Boxes as detectors give them: a little off, a little loose or tight.
                         jitter = rng.normal(0, 0.04, 4) * np.array([bw, bh, bw, bh])
                         box = tuple(float(b) for b in np.asarray(v.box) + jitter)
-                        label = camera_heading(walk, math.radians(yaw))
                         bearing = box_bearing(box, cam.width, cam.focal_px)
+                        shown[b] += 1
                         name = f"{done:06d}.jpg"
                         cv2.imwrite(str(out / "crops" / name), crop_box(image, box),
                                     [cv2.IMWRITE_JPEG_QUALITY, 92])

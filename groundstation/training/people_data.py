@@ -1,0 +1,176 @@
+"""Frames with every person's box: the data set a learned person detector trains on.
+
+``groundstation dataset people --out DIR [--maps …] [--frames N] [--seed S]`` renders FPV
+frames (256×160, analog artefacts) in the simulated world: mostly from where a following or
+passing drone would be — 1.2 to 7 m from one of six walkers, from any side, the walker
+anywhere across the view — and one frame in five from anywhere at all (corridors, doors,
+corridor ends: what a detector must not take for a person). Every person in the view whose
+chest is in line of sight is a box (the simulator's exact one, clipped to the picture).
+
+On disk (a user's own labelled frames can be written the same way)::
+
+    DIR/frames/000000.jpg …      the frames (any size; boxes in its pixels)
+    DIR/frames.csv               frame,map,world_seed   one row per frame, boxes or none
+    DIR/boxes.csv                frame,x0,y0,x1,y1      one row per person
+    DIR/info.json                counts, maps, seed
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..maps import load_map
+from .heading_data import walking_world
+
+FRAMES_PER_WORLD = 60
+MIN_BOX_H = 8  # px: smaller people are not labelled (nor expected to be found)
+MIN_DISTANCE_M = 0.6  # nearer, a body part beside the lens projects across the whole frame
+
+
+def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None) -> int:
+    """Render ``frames`` frames into ``out`` (resumable: rows already there are kept).
+    Returns the number of frames in the set."""
+    from ..sim.camera import Artefacts
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "frames").mkdir(exist_ok=True)
+    index, boxes = out / "frames.csv", out / "boxes.csv"
+    world_n = (len(read_frames(out)[0]) if index.exists() else 0) // FRAMES_PER_WORLD
+    done = world_n * FRAMES_PER_WORLD  # whole worlds only: each is made from its own seed
+    _truncate(out, done)
+    loaded = [load_map(p) for p in maps]
+    new = not index.exists()
+    with index.open("a", newline="") as fi, boxes.open("a", newline="") as fb:
+        wi, wb = csv.writer(fi), csv.writer(fb)
+        if new:
+            wi.writerow(["frame", "map", "world_seed"])
+            wb.writerow(["frame", "x0", "y0", "x1", "y1"])
+        while done < frames:
+            rng = np.random.default_rng([seed, world_n, 23])
+            mi, wseed = int(rng.integers(len(loaded))), int(seed * 100_000 + world_n)
+            m, world = loaded[mi], walking_world(loaded[mi], wseed, rng)
+            artefacts = Artefacts(noise=float(rng.uniform(0, 10)), blur=float(rng.uniform(0, 1.2)),
+                                  colour_shift=float(rng.uniform(0, 10)),
+                                  chroma_offset=int(rng.integers(0, 3)), dropout=0.0)
+            try:
+                t = float(rng.uniform(0, 60))
+                k = 0
+                while k < FRAMES_PER_WORLD and done < frames:
+                    t += float(rng.uniform(0.3, 1.5))
+                    world.advance_to(t)
+                    pose = _camera_pose(m, world, rng)
+                    if pose is None:
+                        continue
+                    x, y, z, yaw = pose
+                    pitch, roll = float(rng.normal(0, 4)), float(rng.normal(0, 3))
+                    views = [v for v in world.person_views(x, y, z, yaw, pitch, roll)
+                             if v.visible and v.box[3] - v.box[1] >= MIN_BOX_H
+                             and v.distance >= MIN_DISTANCE_M]
+                    rgb = world.render(x, y, z, yaw, pitch, roll)
+                    image = artefacts.apply(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), rng)
+                    name = f"{done:06d}.jpg"
+                    cv2.imwrite(str(out / "frames" / name), image, [cv2.IMWRITE_JPEG_QUALITY, 92])
+                    wi.writerow([name, Path(maps[mi]).stem, wseed])
+                    for v in views:
+                        wb.writerow([name, *(f"{b:.1f}" for b in v.box)])
+                    k += 1
+                    done += 1
+                    if progress:
+                        progress(1)
+            finally:
+                world.close()
+            # A world ends with its rows on disk: a resumed run starts at the next world.
+            fi.flush()
+            fb.flush()
+            world_n += 1
+    info = {"frames": done, "maps": maps, "seed": seed, "width": 256, "height": 160}
+    (out / "info.json").write_text(json.dumps(info, indent=1))
+    return done
+
+
+def _camera_pose(m, world, rng) -> tuple[float, float, float, float] | None:
+    """Where the drone's camera is: near a walker (4 in 5), or anywhere free."""
+    states = world.people_states()
+    if rng.random() < 0.8 and states:
+        px, py, walk = states[int(rng.integers(len(states)))]
+        angle, dist = float(rng.uniform(-math.pi, math.pi)), float(rng.uniform(1.2, 7.0))
+        for shrink in (1.0, 0.7, 0.45):
+            d = max(1.2, dist * shrink)
+            x, y = px + d * math.cos(walk + angle), py + d * math.sin(walk + angle)
+            if m.is_free(x, y, margin=0.15):
+                to = math.atan2(py - y, px - x)
+                return x, y, float(rng.uniform(0.4, 1.8)), math.degrees(to + rng.uniform(-0.6, 0.6))
+        return None
+    c = m.corridors[int(rng.integers(len(m.corridors)))]
+    (ax, ay), (bx, by) = c.ends
+    u = float(rng.uniform(0, 1))
+    x, y = ax + u * (bx - ax), ay + u * (by - ay)
+    if not m.is_free(x, y, margin=0.15):
+        return None
+    along = math.degrees(math.atan2(by - ay, bx - ax)) + (180 if rng.random() < 0.5 else 0)
+    return x, y, float(rng.uniform(0.4, 1.8)), along + float(rng.normal(0, 40))
+
+
+def _truncate(out: Path, frames: int) -> None:
+    """Drop rows past the last whole world (a run killed mid-world)."""
+    for name in ("frames.csv", "boxes.csv"):
+        path = out / name
+        if not path.exists():
+            continue
+        with path.open(newline="") as fh:
+            rows = list(csv.reader(fh))
+        keep = [rows[0]] + [r for r in rows[1:] if r and int(Path(r[0]).stem) < frames]
+        if len(keep) != len(rows):
+            with path.open("w", newline="") as fh:
+                csv.writer(fh).writerows(keep)
+
+
+def read_frames(data: Path) -> tuple[list[str], dict[str, list[tuple[float, ...]]]]:
+    """(frame names in order, boxes by frame) of a set; a one-line error on a bad one."""
+    from . import read_labels
+    names = [r for r in read_labels(data, "people", ("frame",), lambda r: r["frame"],
+                                    file="frames.csv")]
+    boxes: dict[str, list[tuple[float, ...]]] = {n: [] for n in names}
+    if (Path(data) / "boxes.csv").exists():
+        for name, box in read_labels(data, "people", ("frame", "x0", "y0", "x1", "y1"),
+                                     lambda r: (r["frame"], tuple(float(r[k]) for k in
+                                                                  ("x0", "y0", "x1", "y1"))),
+                                     file="boxes.csv"):
+            if name not in boxes:
+                from ..errors import UsageError
+                raise UsageError(f"{data}/boxes.csv: frame {name} is not in frames.csv; add it "
+                                 f"there (frames without people need a row too)")
+            boxes[name].append(box)
+    return names, boxes
+
+
+class PeopleFrames:
+    """A people set in memory: ``images`` N×H×W×3 BGR uint8 (resized to 256×160 if the frames
+    are another size, boxes scaled with them) and ``boxes`` (per frame, a K×4 array)."""
+
+    def __init__(self, data, width: int = 256, height: int = 160):
+        data = Path(data)
+        names, by_frame = read_frames(data)
+        self.names = names
+        self.images = np.empty((len(names), height, width, 3), np.uint8)
+        self.boxes: list[np.ndarray] = []
+        for i, n in enumerate(names):
+            img = cv2.imread(str(data / "frames" / n))
+            if img is None:
+                from ..errors import UsageError
+                raise UsageError(f"{data}/frames/{n}: missing or not an image; remove its rows "
+                                 f"from frames.csv and boxes.csv or restore the file")
+            sx, sy = width / img.shape[1], height / img.shape[0]
+            if (sx, sy) != (1.0, 1.0):
+                img = cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA)
+            self.images[i] = img
+            b = np.asarray(by_frame[n], np.float32).reshape(-1, 4) * [sx, sy, sx, sy]
+            self.boxes.append(b)
+
+    def __len__(self) -> int:
+        return len(self.names)

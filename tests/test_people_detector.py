@@ -1,0 +1,125 @@
+"""The learned person detector: targets and decoding agree, the loss and a tiny training run,
+the people data set (format, resumable), scoring, and bad input."""
+import numpy as np
+import pytest
+import torch
+
+from groundstation.evaluation.people import average_precision, match, summarize
+from groundstation.perception.people_net import PeopleNet, decode, loss, targets
+from groundstation.training import people_data as pdata
+
+
+def _logit(p):
+    return np.log(p / (1 - p))
+
+
+def test_targets_decode_back_to_the_boxes():
+    boxes = np.array([[40.0, 20.0, 70.0, 140.0], [180.0, 60.0, 196.0, 100.0]], np.float32)
+    heat, reg, mask = targets(boxes)
+    assert heat.shape == (1, 20, 32) and mask.sum() == 2 and heat.max() == 1.0
+    out = np.concatenate([_logit(np.clip(heat, 1e-4, 1 - 1e-4)), reg])
+    found = sorted(decode(out, threshold=0.5), key=lambda d: d[0][0])
+    assert len(found) == 2
+    for (box, score), truth in zip(found, boxes):
+        assert box == pytest.approx(tuple(truth), abs=1e-3) and score > 0.99
+    # Frames of another size: boxes scaled back into that frame's pixels.
+    (box, _), _ = sorted(decode(out, 0.5, scale=(2.5, 3.0)), key=lambda d: d[0][0])
+    assert box == pytest.approx((100.0, 60.0, 175.0, 420.0), abs=1e-3)
+    # An empty frame: no peaks.
+    assert decode(np.concatenate([_logit(np.full((1, 20, 32), 0.01)), reg * 0]), 0.35) == []
+
+
+def test_loss_is_lower_for_the_right_answer():
+    boxes = np.array([[40.0, 20.0, 70.0, 140.0]], np.float32)
+    heat, reg, mask = (torch.from_numpy(a)[None] for a in targets(boxes))
+    right = torch.cat([torch.logit(heat.clamp(1e-3, 1 - 1e-3)), reg], 1)
+    wrong = torch.cat([torch.logit(heat.flip(-1).clamp(1e-3, 1 - 1e-3)), reg + 1.0], 1)
+    lh_r, lr_r = loss(right, heat, reg, mask)
+    lh_w, lr_w = loss(wrong, heat, reg, mask)
+    assert lh_r < lh_w and lr_r == pytest.approx(0.0, abs=1e-6) and lr_w == pytest.approx(1.0)
+
+
+def test_matching_and_average_precision():
+    truth = np.array([[0, 0, 10, 20], [50, 0, 60, 20]], np.float32)
+    dets = [((0, 0, 10, 20), 0.9), ((1, 0, 11, 20), 0.8), ((100, 0, 110, 20), 0.7)]
+    tp, hit = match(dets, truth)
+    assert tp == [True, False, False] and hit.tolist() == [True, False]  # one box, one match
+    assert average_precision([0.9, 0.8], [True, True], 2) == pytest.approx(1.0)
+    assert average_precision([0.9, 0.8], [False, True], 2) == pytest.approx(0.25)
+    s = summarize([(dets, truth)], threshold=0.75)
+    assert s["recall"] == 0.5 and s["precision"] == 0.5 and s["false_alarms_per_frame"] == 1.0
+
+
+@pytest.fixture(scope="module")
+def people_sets(tmp_path_factory):
+    root = tmp_path_factory.mktemp("people")
+    train, val = root / "train", root / "val"
+    assert pdata.generate(train, ["maps/lab.yaml"], 90, seed=1) == 90
+    assert pdata.generate(val, ["maps/office.yaml"], 30, seed=2) == 30
+    return train, val
+
+
+def test_people_set_format_resume_and_loader(people_sets, tmp_path):
+    train, _ = people_sets
+    names, boxes = pdata.read_frames(train)
+    assert len(names) == 90 and sum(len(b) for b in boxes.values()) > 20
+    assert any(not b for b in boxes.values())  # frames without people are in the set too
+    frames = pdata.PeopleFrames(train)
+    assert frames.images.shape == (90, 160, 256, 3)
+    for b in frames.boxes:
+        assert ((b[:, 2] > b[:, 0]) & (b[:, 3] - b[:, 1] >= pdata.MIN_BOX_H)).all()
+    # Resumed from a partial world: the same frames as one run.
+    part = tmp_path / "part"
+    pdata.generate(part, ["maps/lab.yaml"], 70, seed=1)
+    pdata.generate(part, ["maps/lab.yaml"], 90, seed=1)
+    assert (part / "boxes.csv").read_text() == (train / "boxes.csv").read_text()
+    # A user's frames of another size load scaled; a box on an unknown frame is refused.
+    import cv2
+    user = tmp_path / "user"
+    (user / "frames").mkdir(parents=True)
+    cv2.imwrite(str(user / "frames" / "a.png"), np.zeros((480, 640, 3), np.uint8))
+    (user / "frames.csv").write_text("frame\na.png\n")
+    (user / "boxes.csv").write_text("frame,x0,y0,x1,y1\na.png,64,48,128,480\n")
+    f = pdata.PeopleFrames(user)
+    assert f.boxes[0].tolist() == [[25.6, 16.0, 51.2, 160.0]]
+    (user / "boxes.csv").write_text("frame,x0,y0,x1,y1\nb.png,1,2,3,4\n")
+    with pytest.raises(Exception, match="not in frames.csv"):
+        pdata.read_frames(user)
+
+
+def test_a_tiny_training_run_lowers_the_loss_and_loads_as_a_detector(people_sets, tmp_path):
+    from argparse import Namespace
+
+    from groundstation.perception.people import LearnedDetector, make_detector
+    from groundstation.training.train_people import train as train_people
+    train, val = people_sets
+    args = Namespace(data=[train], val=val, out=tmp_path / "p.pt", width=16, epochs=2,
+                     steps_per_epoch=12, batch=8, lr=3e-3, seed=0, augment=True, threads=1,
+                     resume=False, quiet=True)
+    train_people(args)
+    import json
+    hist = json.loads(torch.load(tmp_path / "p.pt.state", weights_only=True)["history"])
+    assert len(hist) == 2 and hist[1]["train_heat_loss"] < hist[0]["train_heat_loss"]
+    det = make_detector(str(tmp_path / "p.pt"))
+    assert isinstance(det, LearnedDetector)
+    found = det(np.zeros((480, 640, 3), np.uint8))  # any frame size
+    assert all(0 <= d.box[0] <= d.box[2] <= 640 and 0 <= d.box[1] <= d.box[3] <= 480 for d in found)
+    # Resumable: a third epoch continues from the state.
+    args.epochs, args.resume = 3, True
+    train_people(args)
+    hist = json.loads(torch.load(tmp_path / "p.pt.state", weights_only=True)["history"])
+    assert [h["epoch"] for h in hist] == [1, 2, 3]
+
+
+def test_detector_files_that_are_wrong_fail_in_one_line(tmp_path):
+    from groundstation.errors import UsageError
+    from groundstation.perception.people import make_detector
+    with pytest.raises(UsageError, match="no such"):
+        make_detector(str(tmp_path / "none.pt"))
+    (tmp_path / "junk.pt").write_bytes(b"not a model")
+    with pytest.raises(UsageError):
+        make_detector(str(tmp_path / "junk.pt"))
+    from groundstation.perception import checkpoint
+    checkpoint.save(tmp_path / "small.pt", "people", PeopleNet(32), {"width": 16})
+    with pytest.raises(UsageError, match="shape|missing|unexpected"):
+        make_detector(str(tmp_path / "small.pt"))
