@@ -799,8 +799,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     follow = sub.add_parser(
         "follow", help="follow a walking person",
-        description="Take off, find the person in the camera (HOG people detector, or your "
-                    "ONNX detector), track them, read their walking direction from the crop "
+        description="Take off, find the person in the camera (models/people.pt, HOG, or "
+                    "your ONNX detector), track them, read their walking direction from the crop "
                     "(models/heading.pt) and keep them centred at --distance, flying along "
                     "the trail they walked, anticipating with their heading, kept off walls by "
                     "the obstacle distances; out of sight: fly on to where they were last "
@@ -818,9 +818,12 @@ def build_parser() -> argparse.ArgumentParser:
     follow.add_argument("--seed", type=int, default=0, help="dry runs: world and walk (0)")
     follow.add_argument("--walk", choices=["generated", "map"], default="generated",
                         help="dry runs: a generated walk with turns, or the map's first person")
-    follow.add_argument("--detector", default="hog", metavar="hog|oracle|FILE.onnx",
-                        help="person detector: hog (OpenCV, default), an ONNX SSD/YOLO file, or "
-                             "oracle (the simulator's exact boxes; dry runs only)")
+    follow.add_argument("--detector", default="people",
+                        metavar="people|hog|FILE.pt|FILE.onnx|oracle",
+                        help="person detector: people (models/people.pt, our learned detector, "
+                             "default), hog (OpenCV's, no training data), a `train people` "
+                             "checkpoint, an ONNX SSD/YOLO file, or oracle (the simulator's "
+                             "exact boxes; dry runs only)")
     follow.add_argument("--heading", default="heading", metavar="heading|FILE|none",
                         help="heading model: the shipped models/heading.pt (default), a "
                              "checkpoint, or none (no heading feed-forward)")
@@ -1036,7 +1039,8 @@ def build_parser() -> argparse.ArgumentParser:
                          default=["maps/lab.yaml", "maps/ring.yaml", "maps/office.yaml"])
     efollow.add_argument("--n", type=_positive_int, default=5, help="walks per map (5)")
     efollow.add_argument("--seed", type=int, default=0, help="first walk's seed (0)")
-    efollow.add_argument("--detector", default="hog", metavar="hog|oracle|FILE.onnx")
+    efollow.add_argument("--detector", default="people",
+                         metavar="people|hog|FILE.pt|FILE.onnx|oracle")
     efollow.add_argument("--heading", default="heading", metavar="heading|FILE|none")
     efollow.add_argument("--perception", default="nsidora", metavar="oracle|nsidora|FILE")
     efollow.add_argument("--no-ablation", action="store_true",

@@ -68,7 +68,7 @@ def test_bench_perception_times_both_networks_in_one_run():
     assert r["nsidora_fps"] > 0 and r["two_stream_fps"] > 0
     assert r["speedup"] == r["nsidora_fps"] / r["two_stream_fps"] and r["speedup"] > 1
     assert "NSIDORA / two-stream" in perception.format_table(r)
-    assert r["heading_fps"] > 0 and r["hog_detector_fps"] > 0
+    assert r["heading_fps"] > 0 and r["hog_detector_fps"] > 0 and r["people_detector_fps"] > 0
     assert "heading" in perception.format_table(r)
 
 

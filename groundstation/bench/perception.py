@@ -51,10 +51,10 @@ def run(seconds: float = 3.0, threads: int = 1) -> dict:
 
 def _heading(result: dict, seconds: float, threads: int, rng) -> None:
     """The heading network on a person's box in a frame (crop, resize, network, bearing), and
-    the HOG detector on a frame, as the follow flight runs them."""
+    the person detectors (HOG, models/people.pt) on a frame, as the follow flight runs them."""
     from ..perception import checkpoint
     from ..perception.heading import HeadingEstimator, HeadingNet
-    from ..perception.people import HogDetector
+    from ..perception.people import HogDetector, LearnedDetector
     path = SHIPPED_HEADING
     if not path.exists():  # speed only: an untrained network of the shipped shape
         import tempfile
@@ -79,6 +79,11 @@ def _heading(result: dict, seconds: float, threads: int, rng) -> None:
     result["heading_runtime"] = result[f"heading_{best}_runtime"]
     hog = HogDetector()
     result["hog_detector_fps"] = rate(lambda n: hog(frame), seconds, warmup=2)
+    people = SHIPPED.with_name("people.pt")
+    if people.exists():
+        det = LearnedDetector(people, threads=threads)
+        result["people_detector_fps"] = rate(lambda n: det(frame), seconds)
+        result["people_detector_runtime"] = det.backend
 
 
 def format_table(r: dict) -> str:
@@ -96,4 +101,7 @@ def format_table(r: dict) -> str:
             lines.append(f"  {'heading (' + r['heading_weights'] + '), ' + r[f'heading_{b}_runtime']:44s} "
                          f"{r[f'heading_{b}_fps']:8.0f}")
     lines.append(f"  {'HOG people detector (3 passes, 256×160)':44s} {r['hog_detector_fps']:8.0f}")
+    if "people_detector_fps" in r:
+        lines.append(f"  {'person detector (people.pt), ' + r['people_detector_runtime']:44s} "
+                     f"{r['people_detector_fps']:8.0f}")
     return "\n".join(lines)

@@ -14,6 +14,7 @@ those that is installed. ORT's int8 quantization measured slower here (2.0 ms), 
 from __future__ import annotations
 
 import io
+import threading
 import warnings
 from typing import Callable
 
@@ -22,6 +23,11 @@ import numpy as np
 import torch
 
 BACKENDS = ("auto", "openvino", "onnx", "torch")
+# One OpenVINO call at a time in the process: two models inferring on two threads (NSIDORA on
+# the obstacle thread, the person detector on the people thread) deadlocked a follow dry run
+# here (both threads inside ``infer``'s input copy, the GIL held) — seen once in a few runs
+# with OpenVINO 2025 on this machine. The calls take 1–2 ms; serialised they still fit.
+_OPENVINO_LOCK = threading.Lock()
 
 
 def _bgr_to_nchw(frame: np.ndarray) -> np.ndarray:
@@ -56,8 +62,9 @@ def _openvino(model, examples, threads):
     precision = compiled.get_property("INFERENCE_PRECISION_HINT").get_type_name()
 
     def run(frame, *rest):
-        request.infer([frame[None], *rest])
-        return request.get_output_tensor(0).data.copy()
+        with _OPENVINO_LOCK:
+            request.infer([frame[None], *rest])
+            return request.get_output_tensor(0).data.copy()
     return run, f"openvino-{precision}"
 
 

@@ -12,7 +12,9 @@ pytest plugin, extended to a simulator and to cflib's threads):
   been taken by its incoming thread, whose callbacks have run (and handed their values to the
   loop with ``call_soon_threadsafe``) — so a reply is always handled before time moves on;
 - while work submitted with ``run_in_executor`` is pending (inference, blocking cflib calls),
-  time stands still: that work takes no simulated time, which keeps results deterministic;
+  time stands still: that work takes no simulated time; work on an explicit pool (rendering,
+  inference) is waited for at once, so its result lands in the same order among the events
+  of its instant in every run, which keeps results deterministic;
 - :meth:`LockstepLoop.realtime` runs a section at wall-clock pace (the connection handshake,
   whose packets cross several cflib threads).
 
@@ -141,6 +143,17 @@ class LockstepLoop(asyncio.SelectorEventLoop):
 
     # executor work holds the clock -------------------------------------------------
     def run_in_executor(self, executor, func, *args):
+        if executor is not None and not self.realtime_depth:
+            # Work on an explicit pool (rendering, inference) runs on its thread while the
+            # loop waits for it: its result then lands at the same point among the events of
+            # that instant in every run. Left to finish whenever its thread does, it raced the
+            # control ticks of the same instant, and follow dry runs differed run to run.
+            fut = self.create_future()
+            try:
+                fut.set_result(executor.submit(func, *args).result())
+            except Exception as exc:  # noqa: BLE001 - handed to the awaiting task
+                fut.set_exception(exc)
+            return fut
         fut = super().run_in_executor(executor, func, *args)
         self._pending_jobs += 1
         fut.add_done_callback(self._job_done)

@@ -160,16 +160,16 @@ def follow_walk(m: CorridorMap, rng, legs: int = 4, lead_m: float = 2.2, min_m: 
 
 
 def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1.0,
-                   distance: float = 2.0, detector: str = "hog", heading_model=None,
+                   distance: float = 2.0, detector: str = "people", heading_model=None,
                    model: ObstacleModel | None = None, feed_forward: bool = True,
                    progress: Callable[[str], None] = print, fps: float = 15.0,
                    artefacts: Artefacts = Artefacts(), extra_people: bool = True,
                    realtime: bool = False, start_after: float = 4.0,
                    mode: str = "onboard") -> FollowRunResult:
     """Follow a simulated person walking ``walk`` ((path, start) from :func:`follow_walk`,
-    generated from ``seed`` if None) with the real follow flight. ``detector``: "hog",
-    "oracle" (the exact boxes) or an ONNX file; ``heading_model``: a checkpoint path or
-    None (no heading: no feed-forward)."""
+    generated from ``seed`` if None) with the real follow flight. ``detector``: what
+    ``perception.people.make_detector`` takes, or "oracle" (the exact boxes);
+    ``heading_model``: a checkpoint path or None (no heading: no feed-forward)."""
     import time
 
     import numpy as np
@@ -201,13 +201,12 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
     trajectory, in_view, errors = [], [], []
 
     async def flight():
-        loop = asyncio.get_running_loop()
 
         async def record():
             while True:
                 b = sim.body
                 px, py, _ = world.people_states()[0]
-                t = loop.time()
+                t = sim.t  # the simulator's clock (the loop's too in lockstep; not in real time)
                 trajectory.append((round(t, 3), b.x, b.y, px, py))
                 if start_after <= t <= start_after + walk_s:
                     # In real time off the loop: the world's lock is held while it renders,
