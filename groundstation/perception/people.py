@@ -36,8 +36,11 @@ class Detection:
 
 
 class PersonDetector(abc.ABC):
-    """Frame (BGR) → person detections. ``name`` is shown in progress lines."""
+    """Frame (BGR) → person detections. ``name`` is shown in progress lines. ``tight``: its
+    boxes end at the head and the feet (a learned detector's, the oracle's), so a box's
+    height gives the range; HOG's are its window's, cut to a person-sized part of it."""
     name = "detector"
+    tight = True
 
     @abc.abstractmethod
     def __call__(self, image: np.ndarray) -> list[Detection]:
@@ -65,6 +68,7 @@ class HogDetector(PersonDetector):
     carries a track over the frames it misses. The window's boxes are cut to the person inside them (the middle
     half of the width, 3/4 of the height), as the heading crops and the range expect."""
     name = "hog"
+    tight = False
     # (enlargement, border px, least SVM score): the bordered pass sees near people and, in
     # corridors, tall false alarms (door frames, corridor ends), so it must be surer.
     PASSES = ((2.0, 0, 0.3), (1.5, 20, 0.3), (1.0, 40, 1.0))
@@ -363,9 +367,13 @@ class PersonPerception:
         seen = tr.t_seen == frame.t
         box = tr.box if seen else tr.predicted()
         heading = self.heading(image, box, self.focal_px) if (self.heading and seen) else None
-        return PersonTrack(frame.t, tr.id, tuple(float(v) for v in box), seen,
-                           range_from_box(box, self.focal_px, image.shape[0], self.person_height),
+        rng = range_from_box(box, self.focal_px, image.shape[0], self.person_height)
+        # The feet's angle below the axis gives the range on a level camera only: the
+        # Crazyflie pitches 5–10° as it speeds up or brakes, which moves the feet by 10–30 px
+        # and the range by 2–3× at 3 m. A tight box's height does not care; the feet are
+        # offered when there is no height (head cut off) or the boxes are loose (HOG).
+        feet = None if box[3] >= image.shape[0] - 1 or (self.detector.tight and rng is not None) \
+            else math.atan((box[3] - image.shape[0] / 2) / self.focal_px)
+        return PersonTrack(frame.t, tr.id, tuple(float(v) for v in box), seen, rng,
                            box_bearing(box, image.shape[1], self.focal_px), heading,
-                           self.name, box[3] >= image.shape[0] - 1,
-                           None if box[3] >= image.shape[0] - 1 else
-                           math.atan((box[3] - image.shape[0] / 2) / self.focal_px))
+                           self.name, box[3] >= image.shape[0] - 1, feet)

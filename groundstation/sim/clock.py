@@ -146,8 +146,8 @@ class LockstepLoop(asyncio.SelectorEventLoop):
         if executor is not None and not self.realtime_depth:
             # Work on an explicit pool (rendering, inference) runs on its thread while the
             # loop waits for it: its result then lands at the same point among the events of
-            # that instant in every run. Left to finish whenever its thread does, it raced the
-            # control ticks of the same instant, and follow dry runs differed run to run.
+            # that instant in every run (left to finish whenever its thread did, it raced the
+            # control ticks of the same instant). Runs still differ a little: see NOTES.md.
             fut = self.create_future()
             try:
                 fut.set_result(executor.submit(func, *args).result())
