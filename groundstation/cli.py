@@ -481,27 +481,28 @@ def _evaluation(module: str):
 cmd_eval_depth = _evaluation("eval_depth")
 
 
-def cmd_train_heading(args) -> int:
-    from .training.train_heading import train
+def _training(module: str, summary):
+    """A ``train`` command: ``training.<module>.train(args)`` returns the best epoch's record;
+    ``summary(record)`` says what made it the best."""
+    def command(args) -> int:
+        import importlib
+        best = importlib.import_module(f".training.{module}", __package__).train(args)
+        print(f"{args.out}: best checkpoint (epoch {best['epoch']}, {summary(best)}")
+        return 0
+    return command
 
-    best = train(args)
-    print(f"{args.out}: best checkpoint (epoch {best['epoch']}, lowest validation MSE "
-          f"{best['val_loss']:.4f}); AngleDiff {best['val_angle_diff_rad']:.3f} rad, Acc "
-          f"{100 * best['val_acc']:.1f} % on the validation crops")
-    return 0
+
+cmd_train_heading = _training("train_heading", lambda b: (
+    f"lowest validation MSE {b['val_loss']:.4f}); AngleDiff {b['val_angle_diff_rad']:.3f} rad, "
+    f"Acc {100 * b['val_acc']:.1f} % on the validation crops"))
 
 
 cmd_eval_heading = _evaluation("eval_heading")
 
 
-def cmd_train_people(args) -> int:
-    from .training.train_people import train
-
-    best = train(args)
-    print(f"{args.out}: best checkpoint (epoch {best['epoch']}, highest validation AP50 "
-          f"{100 * best['val_ap50']:.1f} %); precision {100 * best['val_precision']:.1f} %, "
-          f"recall {100 * best['val_recall']:.1f} % at its threshold")
-    return 0
+cmd_train_people = _training("train_people", lambda b: (
+    f"highest validation AP50 {100 * b['val_ap50']:.1f} %); precision "
+    f"{100 * b['val_precision']:.1f} %, recall {100 * b['val_recall']:.1f} % at its threshold"))
 
 
 def cmd_eval_people(args) -> int:
