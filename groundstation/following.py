@@ -117,7 +117,6 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
         period = 1.0 / CONTROL_HZ
         next_tick = next_line = loop.time()
         holding, last_frame = "", None
-        seen = tracks.version
         while loop.time() - t_takeoff < duration:
             now = loop.time()
             tick = now >= next_tick - 1e-9  # else woken by a new person track
