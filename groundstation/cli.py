@@ -679,6 +679,31 @@ def _dataset_parser(dataset_sub, kind: str, help: str, description: str, count: 
     return p
 
 
+def _train_parser(train_sub, kind: str, help: str, description: str, *, epochs: int,
+                  batch: int, batch_help: str | None = None, quiet: str = "no progress bar",
+                  steps_help: str | None = None, augment_help: str | None = None):
+    """A ``train <kind>`` parser with the arguments every trainer has (--data, --out,
+    --epochs, --batch, --lr, --seed, --resume, --quiet) and, given ``steps_help``, the
+    step-sampled trainers' --steps-per-epoch, --no-augment and --threads."""
+    p = train_sub.add_parser(kind, help=help, description=description)
+    p.add_argument("--data", nargs="+", required=True, metavar="DIR",
+                   help=f"data set(s) made by `groundstation dataset {kind}`")
+    p.add_argument("--out", required=True, metavar="FILE", help="checkpoint to write")
+    p.add_argument("--epochs", type=_positive_int, default=epochs)
+    p.add_argument("--batch", type=_positive_int, default=batch, help=batch_help)
+    p.add_argument("--lr", type=_number(1e-6, 1.0, above_low=True), default=2e-3)
+    p.add_argument("--seed", type=int, default=0)
+    if steps_help:
+        p.add_argument("--steps-per-epoch", type=int, default=0,
+                       help=f"steps per epoch (default: {steps_help})")
+        p.add_argument("--no-augment", dest="augment", action="store_false", help=augment_help)
+        p.add_argument("--threads", type=int, default=0,
+                       help="torch threads (default: all cores)")
+    p.add_argument("--resume", action="store_true", help="continue from --out.state")
+    p.add_argument("--quiet", action="store_true", help=quiet)
+    return p
+
+
 def _group(sub, name: str, help: str, metavar: str):
     """A command with sub-commands (``sim serve``, ``train depth`` …): alone, it prints help."""
     group = sub.add_parser(name, help=help)
@@ -889,53 +914,38 @@ def build_parser() -> argparse.ArgumentParser:
     dpeople.set_defaults(func=cmd_dataset_people)
 
     train_sub = _group(sub, "train", "train a network on recorded or rendered data", "KIND")
-    tdepth = train_sub.add_parser(
-        "depth", help="NSIDORA obstacle distances (or the two-stream baseline)",
-        description="Train NSIDOR-Net or the two-stream baseline on a depth data set. Runs "
-                    "unchanged under torchrun --nproc_per_node=N (DDP). Keeps the best "
-                    "checkpoint at --out and a resumable state at --out.state.")
-    tdepth.add_argument("--data", nargs="+", required=True, metavar="DIR",
-                        help="data set(s) made by `groundstation dataset depth`")
-    tdepth.add_argument("--out", required=True, metavar="FILE", help="checkpoint to write")
+    tdepth = _train_parser(
+        train_sub, "depth", "NSIDORA obstacle distances (or the two-stream baseline)",
+        "Train NSIDOR-Net or the two-stream baseline on a depth data set. Runs unchanged under "
+        "torchrun --nproc_per_node=N (DDP). Keeps the best checkpoint at --out and a resumable "
+        "state at --out.state.", epochs=8, batch=32, quiet="no progress bar or epoch lines")
     tdepth.add_argument("--discretization", choices=["nsid", "nud", "sid", "ud"], default="nsid")
     tdepth.add_argument("--head", choices=["ordinal", "coral"], default="ordinal")
     tdepth.add_argument("--model", choices=["nsidora", "two-stream"], default="nsidora")
-    tdepth.add_argument("--epochs", type=_positive_int, default=8)
-    tdepth.add_argument("--batch", type=_positive_int, default=32)
-    tdepth.add_argument("--lr", type=_number(1e-6, 1.0, above_low=True), default=2e-3)
-    tdepth.add_argument("--seed", type=int, default=0)
     tdepth.add_argument("--workers", type=int, default=1, help="data loader processes (1)")
     tdepth.add_argument("--bf16", action="store_true",
                         help="bfloat16 autocast (weights stay fp32): ~25 %% faster on CPUs "
                              "with AMX or AVX-512 BF16")
     tdepth.add_argument("--max-steps", type=int, default=0,
                         help="stop each epoch after this many steps (smoke tests)")
-    tdepth.add_argument("--resume", action="store_true", help="continue from --out.state")
-    tdepth.add_argument("--quiet", action="store_true", help="no progress bar or epoch lines")
     tdepth.set_defaults(func=cmd_train_depth)
 
-    theading = train_sub.add_parser(
-        "heading", help="heading direction of a person (the thesis's HDE models)",
-        description="Train an extractor (base: Table 3.1, mobile: Table 3.2) with an estimator "
-                    "(vanilla, rnn, or ssl: vanilla plus the temporal triplet loss on each "
-                    "actor's unlabeled sequence) on a heading data set. Keeps the checkpoint "
-                    "with the lowest validation MSE at --out and a resumable state at "
-                    "--out.state.")
-    theading.add_argument("--data", nargs="+", required=True, metavar="DIR",
-                          help="data set(s) made by `groundstation dataset heading`")
+    theading = _train_parser(
+        train_sub, "heading", "heading direction of a person (the thesis's HDE models)",
+        "Train an extractor (base: Table 3.1, mobile: Table 3.2) with an estimator (vanilla, "
+        "rnn, or ssl: vanilla plus the temporal triplet loss on each actor's unlabeled "
+        "sequence) on a heading data set. Keeps the checkpoint with the lowest validation MSE "
+        "at --out and a resumable state at --out.state.", epochs=10, batch=64,
+        batch_help="labeled batch (64)", steps_help="one pass over the labeled crops",
+        augment_help="no augmentation (for checking that a set can be fitted)")
     theading.add_argument("--val", nargs="+", metavar="DIR",
                           help="validation set(s) (default: every 10th actor of --data)")
-    theading.add_argument("--out", required=True, metavar="FILE", help="checkpoint to write")
     theading.add_argument("--extractor", choices=["base", "mobile"], default="mobile")
     theading.add_argument("--estimator", choices=["vanilla", "rnn", "ssl"], default="vanilla")
     theading.add_argument("--labeled-fraction", type=_number(0.0, 1.0, above_low=True),
                           default=1.0, help="share of training crops whose labels are used (1)")
     theading.add_argument("--size", type=_positive_int, default=64,
                           help="input crop size in pixels (64; the thesis used 192)")
-    theading.add_argument("--epochs", type=_positive_int, default=10)
-    theading.add_argument("--steps-per-epoch", type=int, default=0,
-                          help="steps per epoch (default: one pass over the labeled crops)")
-    theading.add_argument("--batch", type=_positive_int, default=64, help="labeled batch (64)")
     theading.add_argument("--sequence", type=_positive_int, default=32,
                           help="unlabeled crops per SSL step, one actor's (32)")
     theading.add_argument("--triplets", type=_positive_int, default=64,
@@ -944,39 +954,18 @@ def build_parser() -> argparse.ArgumentParser:
                           help="weight of the unsupervised loss, lambda (0.005, Table 5.2)")
     theading.add_argument("--epsilon", type=float, default=0.005,
                           help="triplet margin epsilon (0.005)")
-    theading.add_argument("--lr", type=_number(1e-6, 1.0, above_low=True), default=2e-3)
-    theading.add_argument("--seed", type=int, default=0)
-    theading.add_argument("--no-augment", dest="augment", action="store_false",
-                          help="no augmentation (for checking that a set can be fitted)")
-    theading.add_argument("--threads", type=int, default=0,
-                          help="torch threads (default: all cores)")
-    theading.add_argument("--resume", action="store_true", help="continue from --out.state")
-    theading.add_argument("--quiet", action="store_true", help="no progress bar")
     theading.set_defaults(func=cmd_train_heading)
 
-    tpeople = train_sub.add_parser(
-        "people", help="the learned person detector (CenterNet, one class)",
-        description="Train the person detector of perception/people_net.py on people sets. "
-                    "Keeps the checkpoint with the best validation AP50 at --out and a "
-                    "resumable state at --out.state.")
-    tpeople.add_argument("--data", nargs="+", required=True, metavar="DIR",
-                         help="set(s) made by `groundstation dataset people`")
+    tpeople = _train_parser(
+        train_sub, "people", "the learned person detector (CenterNet, one class)",
+        "Train the person detector of perception/people_net.py on people sets. Keeps the "
+        "checkpoint with the best validation AP50 at --out and a resumable state at "
+        "--out.state.", epochs=10, batch=32, steps_help="one pass over the frames",
+        augment_help="no augmentation")
     tpeople.add_argument("--val", required=True, metavar="DIR", help="validation set")
-    tpeople.add_argument("--out", required=True, metavar="FILE", help="checkpoint to write")
     tpeople.add_argument("--width", type=_multiple_of_16, default=16,
                          help="channels of the first stage, a multiple of 16 (16): torch "
                               "2.13's channels-last backward crashes with 8 or 12 here")
-    tpeople.add_argument("--epochs", type=_positive_int, default=10)
-    tpeople.add_argument("--steps-per-epoch", type=int, default=0,
-                         help="steps per epoch (default: one pass over the frames)")
-    tpeople.add_argument("--batch", type=_positive_int, default=32)
-    tpeople.add_argument("--lr", type=_number(1e-6, 1.0, above_low=True), default=2e-3)
-    tpeople.add_argument("--seed", type=int, default=0)
-    tpeople.add_argument("--no-augment", dest="augment", action="store_false")
-    tpeople.add_argument("--threads", type=int, default=0,
-                         help="torch threads (default: all cores)")
-    tpeople.add_argument("--resume", action="store_true", help="continue from --out.state")
-    tpeople.add_argument("--quiet", action="store_true", help="no progress bar")
     tpeople.set_defaults(func=cmd_train_people)
 
     eval_sub = _group(sub, "eval", "evaluate a trained network", "KIND")

@@ -75,7 +75,7 @@ def score_model(model, frames, batch: int = 64, threshold: float = 0.35) -> dict
     import torch
 
     from ..perception.people_net import decode
-    from ..training.train_people import to_batch
+    from ..training import to_batch
     per_frame = []
     with torch.inference_mode():
         for i in range(0, len(frames), batch):

@@ -24,7 +24,7 @@ import torch
 
 from ..errors import UsageError
 from ..perception import checkpoint
-from . import resume, save_state, state_path
+from . import resume, save_state, state_path, to_batch
 from ..perception.heading import (HeadingNet, metrics, mirror, random_triplets,
                                   supervised_loss, temporal_triplet_loss, unit)
 from .heading_data import CROP, MARGIN, HeadingCrops
@@ -56,11 +56,6 @@ def augment(img: np.ndarray, alpha: float, size: int, rng: np.random.Generator,
         img, alpha = img[:, ::-1], float(mirror(alpha))
     return img, alpha
 
-
-def to_batch(images: list[np.ndarray]) -> torch.Tensor:
-    """BGR uint8 crops → N×3×S×S RGB float in [0, 1], channels-last."""
-    x = torch.from_numpy(np.ascontiguousarray(np.stack(images)[..., ::-1]))
-    return x.permute(0, 3, 1, 2).float().div_(255.0).contiguous(memory_format=torch.channels_last)
 
 
 @torch.inference_mode()

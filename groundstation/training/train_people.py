@@ -22,7 +22,7 @@ import torch
 from ..errors import UsageError
 from ..perception import checkpoint
 from ..perception.people_net import HEIGHT, WIDTH, PeopleNet, loss, targets
-from . import resume, save_state, state_path
+from . import resume, save_state, state_path, to_batch
 from .people_data import PeopleFrames
 
 HUE, SAT_VAL = 10, 50
@@ -49,11 +49,6 @@ def augment(img: np.ndarray, boxes: np.ndarray, rng: np.random.Generator
     hsv[..., 1:] += rng.integers(-SAT_VAL, SAT_VAL + 1, 2).astype(np.int16)
     return cv2.cvtColor(np.clip(hsv, 0, 255).astype(np.uint8), cv2.COLOR_HSV2BGR), b
 
-
-def to_batch(images: list[np.ndarray]) -> torch.Tensor:
-    """BGR uint8 frames → N×3×H×W RGB float in [0, 1], channels-last."""
-    x = torch.from_numpy(np.ascontiguousarray(np.stack(images)[..., ::-1]))
-    return x.permute(0, 3, 1, 2).float().div_(255.0).contiguous(memory_format=torch.channels_last)
 
 
 def train(args) -> dict:
