@@ -49,6 +49,21 @@ def test_a_close_side_pushes_the_drone_away_from_it(left, right, side):
     assert d.side == side and d.zone == DECISION
 
 
+def test_a_close_side_does_not_push_the_drone_back_into_what_it_avoids():
+    arb = Arbiter()
+    assert arb.decide(seen(1.5, 0.9, 0.6, 0.0), 0.0).side == 1.0  # a box ahead right: go left
+    d = arb.decide(seen(0.25, 0.9, 0.6, 0.1), 0.1)  # now something close on the left too
+    assert d.side == 0.0 and d.zone == DECISION and d.speed_scale <= Zones().creep  # hold, slowly
+    c = controller()
+    for k in range(10):
+        c.step(pose(5.0, 0.0), seen(1.5, 0.9, 0.6, k * 0.1), k * 0.1)
+    held = c.offset
+    assert held > 0.1
+    for k in range(10, 15):
+        c.step(pose(5.0, held), seen(0.25, 0.9, 0.6, k * 0.1), k * 0.1)
+    assert c.offset == pytest.approx(held)
+
+
 def test_stale_or_missing_view_means_no_forward_motion():
     arb = Arbiter()
     assert arb.decide(None, 0.0).zone == BLIND
@@ -103,11 +118,31 @@ def test_blocked_at_the_edge_of_the_corridor_tries_the_other_side():
     c = controller(FlightConfig(flip_after_s=1.0))
     t = 0.0
     for _ in range(200):
-        c.step(pose(5.0, c.offset), seen(1.0, 0.5, 0.9, t), t)
+        c.step(pose(5.0, c.offset), seen(1.0, 0.4, 0.9, t), t)
         t += 0.05
         if c.arbiter.side < 0:
             break
     assert c.arbiter.side == -1.0 and t < 6.0
+
+
+def test_passing_a_box_at_the_edge_of_the_corridor_keeps_to_that_side():
+    # A box's corner in the centre window while the drone creeps past it at the edge of the
+    # room: it must not flip sides (into the box), and keeps the offset a box length on.
+    c = controller(FlightConfig(flip_after_s=1.0))
+    t, x = 0.0, 5.0
+    for _ in range(100):
+        cmd = c.step(pose(x, c.offset), seen(1.3, 0.8, 0.6, t), t)
+        x, t = x + cmd.vx * 0.05, t + 0.05
+    assert c.arbiter.side == 1.0 and c.offset == pytest.approx(0.4)
+    assert cmd.decision.zone == DECISION and cmd.vx > 0  # still going on past it
+    for _ in range(20):  # the box is beside the drone: clear ahead, the offset holds
+        cmd = c.step(pose(x, c.offset), seen(3, 3, 3, t), t)
+        x, t = x + cmd.vx * 0.05, t + 0.05
+    assert c.offset == pytest.approx(0.4)
+    for _ in range(200):  # well past it, back to the centre line
+        cmd = c.step(pose(x, c.offset), seen(3, 3, 3, t), t)
+        x, t = x + cmd.vx * 0.05, t + 0.05
+    assert c.offset < 0.2
 
 
 def test_turns_in_place_at_a_corner_and_arrives_at_the_goal():

@@ -5,7 +5,8 @@ papers the NSIDORA work builds on do it: three zones on the centre distance.
 - decision (``danger`` ≤ centre < ``safe``): slow down in proportion to the distance (to a
   creep, never to a standstill) and steer toward the side with more room;
 - danger (centre < ``danger``, or a side closer than ``side_danger``): hover (back off a
-  little when very close) and turn and slide toward the freer side.
+  little when very close) and turn and slide toward the freer side; a close side that
+  would push the drone back toward what it is avoiding holds it where it is instead.
 
 The side is chosen once when the drone leaves the safe zone and kept until it has been safe
 for ``commit_s``: a person or box that slides from the centre window into a side window
@@ -40,7 +41,7 @@ class Zones:
 class Decision:
     zone: str
     speed_scale: float  # 0..1 of cruise speed (negative: back off)
-    side: float  # +1 make room to the left, -1 to the right, 0 nothing to avoid
+    side: float  # +1 make room to the left, -1 to the right, 0 hold (or nothing to avoid)
     urgency: float  # 0..1, how hard to turn and slide
 
 
@@ -56,9 +57,13 @@ class Arbiter:
             return Decision(BLIND, 0.0, 0.0, 0.0)  # no fresh view ahead: do not move forward
         left, centre, right = d.as_tuple()
         if left < z.side_danger <= right or right < z.side_danger <= left:
-            # Too close to one side: move away from it whatever the centre says.
+            # Too close to one side: move away from it whatever the centre says — unless
+            # that is back toward what the drone is already getting out of the way of. Then
+            # it holds where it is, slowly, rather than trade one for the other.
             side = 1.0 if left > right else -1.0  # toward the side with more room
             scale = min(1.0, max(0.0, (centre - z.danger) / (z.safe - z.danger)))
+            if self.side not in (0.0, side):
+                side, scale = 0.0, min(scale, z.creep)
             return Decision(DANGER if centre < z.danger else DECISION, scale, side, 1.0)
         if centre >= z.safe:
             if self._safe_since is None:

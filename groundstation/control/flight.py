@@ -7,10 +7,11 @@ How the two combine, and why:
   proportional term. The camera faces down the leg, so what it sees is what the drone flies
   into; at a corner the drone stops and turns before it goes on.
 - Avoidance moves that offset toward the free side while anything is in the decision or
-  danger zone, and biases the heading toward that side (so the camera looks into the gap it
-  is taking). The offset is kept after the obstacle leaves the view, and decays only with
-  distance flown in the safe zone: a box seen ahead is still beside the drone when the camera
-  no longer sees it.
+  danger zone — all the way to the room that side has, since three distances cannot say how
+  wide the thing ahead is — and biases the heading toward that side (so the camera looks into
+  the gap it is taking). The offset is held for ``hold_m`` flown along the leg after the last
+  obstacle reading, then decays with distance flown: a box seen ahead is still beside the
+  drone when the camera no longer sees it, and its far corner is passed a box length later.
 - When the offset has used up the room on the chosen side and the way is still blocked, the
   other side is tried.
 - Close to the goal the offset and the bias fade out: the drone must land on the place.
@@ -22,7 +23,7 @@ from dataclasses import dataclass
 
 from ..planner import Route
 from ..types import Pose, WindowDistances
-from .avoidance import BLIND, SAFE, Arbiter, Decision, Zones
+from .avoidance import BLIND, DANGER, SAFE, Arbiter, Decision, Zones
 from .route import Progress, RouteFollower, wrap
 
 
@@ -38,10 +39,11 @@ class FlightConfig:
     heading_gate_deg: float = 35.0  # no forward motion while the heading is off by more
     cross_gain: float = 1.2  # 1/s, lateral velocity per metre of offset error
     offset_rate: float = 0.5  # m/s the avoidance offset moves at full urgency
-    offset_decay_m: float = 2.5  # m of safe flight to forget 63 % of the offset
+    offset_decay_m: float = 2.5  # m of safe flight (after ``hold_m``) to forget 63 % of the offset
+    hold_m: float = 1.5  # m flown along the leg after the last obstacle before the offset decays
     wall_margin: float = 0.6  # m kept between the drone's centre and a corridor wall (see Zones.safe)
     max_bias_deg: float = 20.0  # heading turned toward the free side at full urgency
-    flip_after_s: float = 1.5  # s blocked at the edge of the room before trying the other side
+    flip_after_s: float = 1.5  # s stopped at the edge of the room before trying the other side
     goal_fade_m: float = 1.2  # offset and bias fade to zero over the last metres
     arrive_m: float = 0.15  # goal reached this close along the last leg
 
@@ -66,6 +68,8 @@ class FlightController:
         self._leg = 0
         self._t: float | None = None
         self._cornered_s = 0.0
+        self._along: float | None = None
+        self._clear_m = math.inf  # m flown along the leg since the last obstacle reading
 
     def step(self, pose: Pose, distances: WindowDistances | None, now: float) -> Command:
         cfg = self.cfg
@@ -73,24 +77,37 @@ class FlightController:
         self._t = now
         prog = self.follower.update(pose.x, pose.y)
         if prog.leg != self._leg:  # a new leg: its own centre line, nothing to avoid yet
-            self._leg, self.offset = prog.leg, 0.0
+            self._leg, self.offset, self._along, self._clear_m = prog.leg, 0.0, None, math.inf
+        flown = 0.0 if self._along is None else max(0.0, prog.along - self._along)
+        self._along = prog.along
         decision = self.arbiter.decide(distances, now)
         leg = self.follower.current
         fade = min(1.0, max(0.0, prog.left_total / cfg.goal_fade_m)) if self.follower.last_leg \
             else 1.0
         room = max(0.0, leg.width / 2 - cfg.wall_margin) * fade
 
-        # The lateral offset: pushed by avoidance, forgotten with safe distance flown.
-        if decision.zone in (SAFE, BLIND):
-            self.offset *= math.exp(-cfg.cruise * dt / cfg.offset_decay_m)
-        else:
-            self.offset += decision.side * cfg.offset_rate * max(decision.urgency, 0.3) * dt
+        # The lateral offset: pushed by avoidance to the chosen side's room, held while the
+        # obstacle is passed, then forgotten with distance flown.
+        if decision.zone in (SAFE, BLIND):  # (a side of 0 otherwise: hold the offset)
+            self._clear_m += flown
+            if self._clear_m > cfg.hold_m:
+                self.offset *= math.exp(-flown / cfg.offset_decay_m)
+        elif decision.side:
+            self._clear_m = 0.0
+            target = decision.side * room
+            step = cfg.offset_rate * max(decision.urgency, 0.5) * dt
+            self.offset += max(-step, min(step, target - self.offset))
         self.offset = max(-room, min(room, self.offset))
-        # Out of room on the chosen side and still blocked: try the other side.
-        if decision.zone not in (SAFE, BLIND) and decision.side * prog.cross >= room - 0.05:
+        # Out of room on the chosen side and stopped by what is ahead (or held by something
+        # close beside): try the other side. Not while creeping on in the decision zone: at
+        # the edge of the room that is how a box beside the path is passed, and flipping
+        # there flies into it.
+        side = self.arbiter.side
+        stopped = decision.zone == DANGER or (decision.zone != SAFE and decision.side == 0.0)
+        if stopped and side and side * prog.cross >= room - 0.05:
             self._cornered_s += dt
             if self._cornered_s > cfg.flip_after_s:
-                self.arbiter.side = -decision.side
+                self.arbiter.side = -side
                 self._cornered_s = 0.0
         else:
             self._cornered_s = 0.0

@@ -25,6 +25,7 @@ import numpy as np
 SUCCESS_RADIUS_M = 0.5
 MAX_ROUTE_M = 60.0  # one battery
 GAP_M = 0.9  # the least free width beside a random box
+PEOPLE_TAIL_S = 6.0  # s of each person's walk drawn on a failed mission's picture
 
 
 @dataclass
@@ -53,6 +54,7 @@ class Outcome:
     sim_s: float
     wall_s: float
     trajectory: list = field(default_factory=list)
+    people: list = field(default_factory=list)  # t, [[x, y] of each person], with trajectory
     log: list = field(default_factory=list)
 
 
@@ -133,7 +135,7 @@ def fly(mission: Mission, model=None) -> Outcome:
     flight = r.report.flight_s if r.report else r.sim_time_s
     return Outcome(mission, cause == "", cause, r.crashed, round(flight, 2), round(path, 2),
                    round(r.truth_miss_m, 3), round(r.clearance_m, 3), round(r.sim_time_s, 2),
-                   round(r.wall_s, 2), [list(p) for p in r.trajectory], log)
+                   round(r.wall_s, 2), [list(p) for p in r.trajectory], r.people, log)
 
 
 def _fly_in_worker(mission: Mission) -> Outcome:
@@ -201,7 +203,8 @@ def write_logs(out: Path, outcomes: list[Outcome]) -> None:
 
 def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
     """The map (free space light, boxes dark), the planned route, the true trajectory, the
-    start (green), goal (red) and end (blue), drawn with OpenCV."""
+    start (green), goal (red) and end (blue), and each person's last ``PEOPLE_TAIL_S`` of
+    walk (orange, a dot where they were at the end), drawn with OpenCV."""
     import cv2
 
     from ..maps import load_map
@@ -238,6 +241,13 @@ def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
         cv2.polylines(img, [np.array([px(t[1], t[2]) for t in o.trajectory], np.int32)], False,
                       (200, 80, 0), 2)
         cv2.circle(img, px(*o.trajectory[-1][1:]), 5, (255, 0, 0), -1)
+    if o.people:
+        t_end = o.people[-1][0]
+        tail = [xy for t, xy in o.people if t >= t_end - PEOPLE_TAIL_S]
+        for k in range(len(tail[0])):
+            cv2.polylines(img, [np.array([px(*xy[k]) for xy in tail], np.int32)], False,
+                          (0, 140, 255), 1)
+            cv2.circle(img, px(*tail[-1][k]), 4, (0, 140, 255), -1)
     cv2.circle(img, px(*route.places[0].xy), 5, (0, 160, 0), -1)
     cv2.circle(img, px(*route.places[-1].xy), 5, (0, 0, 220), -1)
     cv2.putText(img, f"mission {o.mission.index}: {o.mission.start} -> {o.mission.goal}: "

@@ -43,6 +43,7 @@ class DryRunResult:
     sim_time_s: float = 0.0
     wall_s: float = 0.0
     final: dict = field(default_factory=dict)  # the simulator's truth at the end
+    people: list = field(default_factory=list)  # t, [[x, y] of each person] (true), as trajectory
 
 
 def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel | None = None,
@@ -72,6 +73,7 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
     injector = Injector(faults, sim, cam, model if isinstance(model, NanModel) else None,
                         progress)
     trajectory: list[tuple[float, float, float]] = []
+    walkers: list = []
     clearance = [math.inf]
 
     async def flight():
@@ -80,6 +82,8 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
         async def record():
             while True:
                 trajectory.append((round(loop.time(), 3), sim.body.x, sim.body.y))
+                walkers.append((trajectory[-1][0],
+                                [[round(x, 3), round(y, 3)] for x, y, _ in world.people_states()]))
                 if sim.body.z > 0.2:
                     clearance[0] = min(clearance[0],
                                        world.clearance(sim.body.x, sim.body.y, sim.body.z))
@@ -100,7 +104,7 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
     miss = math.dist((sim.body.x, sim.body.y), goal.xy)
     return DryRunResult(report, error, miss, sim.crashed, sim.crash_reason, trajectory,
                         clearance[0], list(sim.events), sim.t, time.monotonic() - wall0,
-                        sim.truth())
+                        sim.truth(), walkers)
 
 
 def _simulate(flight, sim: SimCrazyflie, uri: str, realtime: bool):
