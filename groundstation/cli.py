@@ -186,7 +186,7 @@ def cmd_fly(args) -> int:
     print(f"{m.name}: {names}{alias}, {route.length:.1f} m in {len(route.legs)} legs")
     if args.inject and not args.dry_run:
         raise UsageError("--inject needs --dry-run: faults are injected into the simulator")
-    model = _obstacle_model(args)
+    model = _with_people(_obstacle_model(args), args.detector, args.fov, args.dry_run)
     if not args.dry_run:
         return _fly_real(args, m, route, goal, model)
     return _fly_dry_run(args, m, route, goal, model)
@@ -221,6 +221,19 @@ def _obstacle_model(args):
         return None
     from .perception.nsidora import NSIDORA
     return NSIDORA(_model_path(args.perception))
+
+
+def _with_people(model, detector: str, hfov_deg: float, dry_run: bool):
+    """``model`` whose windows also see the people ``detector`` finds (``perception.fusion``);
+    the model itself for --detector none and for the oracle (it sees people exactly)."""
+    if model is None or detector == "none":
+        return model
+    if detector == "oracle":
+        raise UsageError("fly has no --detector oracle (the oracle perception already sees "
+                         "people): use people, hog, FILE or none")
+    from .perception.fusion import WithPeople
+    from .perception.people import make_detector
+    return WithPeople(model, make_detector(detector), hfov_deg)
 
 
 def _fly_real(args, m, route, goal, model) -> int:
@@ -571,11 +584,15 @@ def cmd_eval_missions(args) -> int:
     from .maps import load_map
     for path in args.maps:
         load_map(path)
+    if perception != "oracle" and args.detector != "none":
+        from .perception.people import make_detector
+        make_detector(args.detector)  # a missing or bad detector fails here, not in a worker
+    people = "" if perception == "oracle" or args.detector == "none" else f" + {args.detector}"
     print(f"{args.n} missions on {', '.join(Path(p).stem for p in args.maps)} (seed "
-          f"{args.seed}), perception: {Path(perception).name}, {args.jobs} process(es)",
-          flush=True)
+          f"{args.seed}), perception: {Path(perception).name}{people}, {args.jobs} "
+          f"process(es)", flush=True)
     result = evaluate(args.maps, args.n, args.seed, perception, args.jobs, args.out,
-                      progress=lambda line: print(line, flush=True))
+                      progress=lambda line: print(line, flush=True), detector=args.detector)
     causes = ", ".join(f"{k} {v}" for k, v in result["failures"].items()) or "none"
     print(f"success {result['successes']}/{result['missions']} "
           f"({100 * result['success_rate']:.0f} %), collisions {result['collisions']}, "
@@ -797,12 +814,17 @@ def build_parser() -> argparse.ArgumentParser:
                      help="obstacle distances: nsidora (the shipped models/nsidora.pt, the "
                           "default), a checkpoint FILE, or oracle (the simulator's exact "
                           "distances: a simulator option, dry runs only)")
+    fly.add_argument("--detector", default="people", metavar="DETECTOR",
+                     help="people seen in the obstacle distances: people (the shipped "
+                          "models/people.pt, the default), hog, a checkpoint .pt or ONNX "
+                          "file, or none (the obstacle network alone)")
     fly.add_argument("--seed", type=int, default=0,
                      help="dry runs: textures, lights, people, sensor noise (default 0)")
     fly.add_argument("--speed", type=_number(0.1, 1.5), default=0.6,
                      help="cruise speed, m/s (default 0.6)")
     fly.add_argument("--fov", type=_number(40.0, 150.0), default=90.0,
-                     help="dry runs: horizontal field of view of the camera, degrees (default 90)")
+                     help="horizontal field of view of the camera, degrees: a person's range "
+                          "from their size needs it; dry runs simulate it (default 90)")
     fly.add_argument("--clean-camera", action="store_true",
                      help="dry runs: no analog-video artefacts (noise, blur, dropouts)")
     fly.add_argument("--realtime", action="store_true",
@@ -1059,6 +1081,9 @@ def build_parser() -> argparse.ArgumentParser:
     emissions.add_argument("--perception", default="nsidora", metavar="oracle|nsidora|FILE",
                            help="obstacle distances: the shipped NSIDORA model (default), a "
                                 "checkpoint, or the simulator's exact ones")
+    emissions.add_argument("--detector", default="people", metavar="DETECTOR",
+                           help="people seen in the obstacle distances, as `fly --detector`: "
+                                "people (default), hog, FILE, or none")
     emissions.add_argument("--jobs", type=_positive_int, default=2,
                            help="missions flown at once, one process each (default 2)")
     emissions.add_argument("--out", metavar="DIR",

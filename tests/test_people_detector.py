@@ -123,3 +123,47 @@ def test_detector_files_that_are_wrong_fail_in_one_line(tmp_path):
     checkpoint.save(tmp_path / "small.pt", "people", PeopleNet(32), {"width": 16})
     with pytest.raises(UsageError, match="shape|missing|unexpected"):
         make_detector(str(tmp_path / "small.pt"))
+
+
+def test_people_found_bring_the_windows_they_cover_nearer():
+    from groundstation.perception import ObstacleModel
+    from groundstation.perception.fusion import WithPeople, nearer_with_people
+    from groundstation.perception.people import Detection, PersonDetector
+    from groundstation.types import Frame, WindowDistances
+
+    w, h, f = 256, 160, 128.0  # 90° across 256 px: a focal length of 128 px
+    # A whole person 140 px tall left of the middle: 128 × 1.75 / 140 = 1.6 m, in the left and
+    # centre windows (they overlap). One across the middle counts on the side of the box's
+    # centre, so the drone passes on the other; one filling the middle half, on both.
+    assert nearer_with_people((3.0, 3.0, 3.0), [(70, 10, 106, 150)], w, h, 90.0) == \
+        pytest.approx((1.6, 1.6, 3.0))
+    assert nearer_with_people((3.0, 3.0, 3.0), [(100, 10, 136, 150)], w, h, 90.0) == \
+        pytest.approx((1.6, 1.6, 3.0))
+    assert nearer_with_people((3.0, 3.0, 3.0), [(122, 10, 158, 150)], w, h, 90.0) == \
+        pytest.approx((3.0, 1.6, 1.6))
+    assert nearer_with_people((3.0, 3.0, 3.0), [(60, 10, 200, 150)], w, h, 90.0) == \
+        pytest.approx((1.6, 1.6, 1.6))
+    assert nearer_with_people((3.0, 3.0, 3.0), [(200, 10, 236, 150)], w, h, 90.0) == \
+        pytest.approx((3.0, 3.0, 1.6))
+    # Cut by the top and bottom: the range comes from the width (128 × 0.5 / 100 = 0.64 m);
+    # a nearer window keeps its own distance.
+    assert nearer_with_people((2.0, 0.5, 2.0), [(20, 0, 120, 160)], w, h, 90.0) == \
+        pytest.approx((0.64, 0.5, 2.0))
+    assert nearer_with_people((2.0, 1.0, 0.8), [], w, h, 90.0) == (2.0, 1.0, 0.8)
+
+    class Network(ObstacleModel):
+        name = "net"
+
+        def __call__(self, frame):
+            return WindowDistances(frame.t, 2.5, 2.5, 2.5, "net")
+
+    class OnePerson(PersonDetector):
+        name = "one"
+
+        def __call__(self, image):
+            return [Detection((200.0, 0.0, 250.0, 160.0), 0.9)]
+
+    model = WithPeople(Network(), OnePerson())
+    d = model(Frame(7.5, np.zeros((h, w, 3), np.uint8), 0, "test"))
+    assert (d.t, d.source, model.name) == (7.5, "net", "net+one")
+    assert d.as_tuple() == pytest.approx((2.5, 2.5, f * 0.5 / 50))  # 1.28 m, right window

@@ -297,3 +297,20 @@ def test_textures_have_the_real_size_of_what_they_show():
         for maker, lo, hi in ((looks.tiles, 0.28, 5.1), (looks.wood, 0.47, 1.61),
                               (looks.paint, 0.9, 1.1), (looks.panels, 1.16, 1.24)):
             assert lo <= maker(np.random.default_rng(seed))[1] <= hi
+
+
+def test_a_person_off_their_path_turns_round_at_its_end_on_the_same_side():
+    from groundstation.sim.people import Appearance, Walker
+
+    w = Walker([(0.0, 0.0), (4.0, 0.0)], 1.0, Appearance.random(np.random.default_rng(0)))
+    w.aside = 0.5  # stepped to their left (north, walking east)
+
+    def where():
+        x, y, heading, _ = w.at(w.travelled)
+        return x - math.sin(heading) * w.aside, y + math.cos(heading) * w.aside
+
+    w.walk_on(3.9)
+    x0, y0 = where()
+    w.walk_on(0.2)  # past the end: now walking west, still north of the path
+    x1, y1 = where()
+    assert math.dist((x0, y0), (x1, y1)) < 0.25 and y1 == pytest.approx(0.5)

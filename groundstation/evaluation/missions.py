@@ -94,17 +94,25 @@ def make_missions(maps: list[str], n: int, seed: int, min_route_m: float = 3.0,
 _MODEL = None
 
 
-def _init_worker(perception: str) -> None:
+def _init_worker(perception: str, detector: str = "people") -> None:
     global _MODEL
     os.environ.setdefault("MUJOCO_GL", "egl")
-    _MODEL = _load_model(perception)
+    _MODEL = _load_model(perception, detector)
 
 
-def _load_model(perception: str):
+def _load_model(perception: str, detector: str = "people"):
+    """What ``fly`` flies on: NSIDORA (``perception``, a checkpoint) with the people
+    ``detector`` finds in its windows (``perception.fusion``; "none": the network alone), or
+    None for the oracle."""
     if perception == "oracle":
         return None
     from ..perception.nsidora import NSIDORA
-    return NSIDORA(perception)
+    model = NSIDORA(perception)
+    if detector == "none":
+        return model
+    from ..perception.fusion import WithPeople
+    from ..perception.people import make_detector
+    return WithPeople(model, make_detector(detector))
 
 
 def fly(mission: Mission, model=None) -> Outcome:
@@ -142,17 +150,19 @@ def _fly_in_worker(mission: Mission) -> Outcome:
     return fly(mission)
 
 
-def run(missions: list[Mission], perception: str, jobs: int = 1, on_done=None) -> list[Outcome]:
+def run(missions: list[Mission], perception: str, jobs: int = 1, on_done=None,
+        detector: str = "people") -> list[Outcome]:
     """Fly every mission (``jobs`` processes); ``on_done(outcome)`` as each ends."""
     outcomes = []
     if jobs <= 1:
-        _init_worker(perception)
+        _init_worker(perception, detector)
         for mission in missions:
             outcomes.append(fly(mission))
             on_done and on_done(outcomes[-1])
         return outcomes
     ctx = multiprocessing.get_context("spawn")  # MuJoCo's GL contexts and torch want fresh ones
-    with concurrent.futures.ProcessPoolExecutor(jobs, ctx, _init_worker, (perception,)) as pool:
+    with concurrent.futures.ProcessPoolExecutor(jobs, ctx, _init_worker,
+                                                (perception, detector)) as pool:
         for outcome in pool.map(_fly_in_worker, missions):
             outcomes.append(outcome)
             on_done and on_done(outcome)
@@ -257,7 +267,8 @@ def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
 
 
 def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
-             out: Path | None = None, progress=print, **route_limits) -> dict:
+             out: Path | None = None, progress=print, detector: str = "people",
+             **route_limits) -> dict:
     missions = make_missions(maps, n, seed, **route_limits)
     t0 = time.monotonic()
     done = [0]
@@ -269,7 +280,7 @@ def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
                  f"{o.mission.goal} ({o.mission.route_m:.0f} m, {len(o.mission.obstacles)} "
                  f"boxes, {len(o.mission.people)} walkers): {what}; {o.flight_s:.0f} s, "
                  f"{o.miss_m:.2f} m off, clearance {o.clearance_m:.2f} m, {o.wall_s:.0f} s wall")
-    outcomes = run(missions, perception, jobs, report)
+    outcomes = run(missions, perception, jobs, report, detector)
     result = summary(outcomes, time.monotonic() - t0)
     if out is not None:
         write_logs(Path(out), outcomes)

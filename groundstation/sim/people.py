@@ -87,6 +87,18 @@ class Walker:
         heading = math.atan2(d[1], d[0]) + (math.pi if backwards else 0.0)
         return float(p[0]), float(p[1]), heading, 2 * math.pi * travelled / STRIDE
 
+    def walking_back(self, travelled: float) -> bool:
+        """Whether ``travelled`` metres on, the person is on the way back along the path."""
+        return self.length > 0 and travelled % (2 * self.length) > self.length
+
+    def walk_on(self, metres: float) -> None:
+        """Walk ``metres`` further; at an end of the path they turn round where they stand,
+        on the same side of it (``aside`` is to their left, so it changes sign)."""
+        before = self.walking_back(self.travelled)
+        self.travelled += metres
+        if self.walking_back(self.travelled) != before:
+            self.aside = -self.aside
+
     def turn_around(self) -> None:
         """Walk back the way they came from where they stand."""
         if self.length > 0:

@@ -356,7 +356,7 @@ class MapWorld:
                 if t < w.wait_until:
                     pass
                 elif not (0.0 < along < WAIT_AHEAD and abs(rel) < WAIT_ASIDE):
-                    w.travelled += w.speed * dt
+                    w.walk_on(w.speed * dt)
                     w.waited = 0.0
                 else:
                     w.waited += dt

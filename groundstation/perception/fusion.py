@@ -1,0 +1,70 @@
+"""People in the obstacle distances.
+
+NSIDORA reads distances from the look of a scene, and its training frames hold few people
+within a metre of the camera; a person who stops or steps aside in front of the drone is what
+it most often misjudges (in the `eval missions` collisions we traced, a person 0.3–0.5 m
+ahead read as 1.1 m). The person detector finds people well at that range, and
+a person's size in the picture gives their distance (a pinhole camera; a standing adult).
+:class:`WithPeople` runs both on each frame and takes, in every window a person's box
+overlaps, the nearer of the two distances.
+"""
+from __future__ import annotations
+
+import math
+
+from ..types import WindowDistances
+from . import ObstacleModel
+from .people import PERSON_HEIGHT_M, PersonDetector, range_from_box
+
+PERSON_WIDTH_M = 0.5  # shoulders and arms: the range from a box whose head or feet are cut
+# The three windows are the left, middle and right halves of the picture (the network's 8
+# feature columns, 4 to a window, overlapping by 2: perception/nsidora.py).
+
+
+def person_range(box, focal_px: float, image_height: int) -> float:
+    """Metres to a person from their box: its height, or its width when the picture cuts it
+    (near people fill it from top to bottom)."""
+    r = range_from_box(box, focal_px, image_height, PERSON_HEIGHT_M)
+    if r is not None:
+        return r
+    x0, _, x1, _ = box
+    return focal_px * PERSON_WIDTH_M / max(x1 - x0, 1.0)
+
+
+def nearer_with_people(d: tuple[float, float, float], boxes, width: int, height: int,
+                       hfov_deg: float) -> tuple[float, float, float]:
+    """``d`` (left, centre, right) with each window no farther than the nearest person
+    whose box overlaps it. A person across the middle counts in the side window of the half
+    their box's centre is in (and in the other only if the box reaches its outer half): the
+    arbiter turns away from the nearer side, so the drone passes a person on the side they
+    are not on — the side they step away from it to."""
+    focal = (width / 2) / math.tan(math.radians(hfov_deg) / 2)
+    out = list(d)
+    for x0, y0, x1, y1 in boxes:
+        r = person_range((x0, y0, x1, y1), focal, height)
+        mid = (x0 + x1) / 2
+        hits = (x0 < 0.25 * width or (x0 < 0.5 * width and mid < 0.5 * width),
+                x0 < 0.75 * width and x1 > 0.25 * width,
+                x1 > 0.75 * width or (x1 > 0.5 * width and mid >= 0.5 * width))
+        for k, hit in enumerate(hits):
+            if hit:
+                out[k] = min(out[k], r)
+    return out[0], out[1], out[2]
+
+
+class WithPeople(ObstacleModel):
+    """An obstacle model whose windows also see the people a person detector finds. Runs
+    on the inference thread, the detector after the network, on the same frame."""
+    threaded = True
+
+    def __init__(self, model: ObstacleModel, detector: PersonDetector, hfov_deg: float = 90.0):
+        self.model, self.detector, self.hfov_deg = model, detector, hfov_deg
+        self.name = f"{model.name}+{detector.name}"
+        self.backend = getattr(model, "backend", "python")
+
+    def __call__(self, frame) -> WindowDistances:
+        d = self.model(frame)
+        h, w = frame.image.shape[:2]
+        boxes = [det.box for det in self.detector(frame.image)]
+        left, centre, right = nearer_with_people(d.as_tuple(), boxes, w, h, self.hfov_deg)
+        return WindowDistances(d.t, left, centre, right, d.source)
