@@ -125,6 +125,19 @@ def test_blocked_at_the_edge_of_the_corridor_tries_the_other_side():
     assert c.arbiter.side == -1.0 and t < 6.0
 
 
+def test_stopped_on_and_off_at_the_edge_still_tries_the_other_side():
+    # The view flickers between danger and decision in front of a box that blocks this side:
+    # the drone gets nowhere, so the time stopped adds up and it flips.
+    c = controller(FlightConfig(flip_after_s=1.0))
+    t = 0.0
+    for k in range(400):
+        c.step(pose(5.0, c.offset), seen(1.0, 0.3 if k % 4 else 0.6, 0.9, t), t)
+        t += 0.05
+        if c.arbiter.side < 0:
+            break
+    assert c.arbiter.side == -1.0 and t < 8.0
+
+
 def test_passing_a_box_at_the_edge_of_the_corridor_keeps_to_that_side():
     # A box's corner in the centre window while the drone creeps past it at the edge of the
     # room: it must not flip sides (into the box), and keeps the offset a box length on.

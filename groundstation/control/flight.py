@@ -44,6 +44,7 @@ class FlightConfig:
     wall_margin: float = 0.6  # m kept between the drone's centre and a corridor wall (see Zones.safe)
     max_bias_deg: float = 20.0  # heading turned toward the free side at full urgency
     flip_after_s: float = 1.5  # s stopped at the edge of the room before trying the other side
+    flip_progress_m: float = 0.5  # m got on along the leg that forgets the time stopped
     goal_fade_m: float = 1.2  # offset and bias fade to zero over the last metres
     arrive_m: float = 0.15  # goal reached this close along the last leg
 
@@ -67,7 +68,7 @@ class FlightController:
         self.offset = 0.0
         self._leg = 0
         self._t: float | None = None
-        self._cornered_s = 0.0
+        self._cornered_s, self._cornered_at = 0.0, 0.0
         self._along: float | None = None
         self._clear_m = math.inf  # m flown along the leg since the last obstacle reading
 
@@ -99,18 +100,20 @@ class FlightController:
             self.offset += max(-step, min(step, target - self.offset))
         self.offset = max(-room, min(room, self.offset))
         # Out of room on the chosen side and stopped by what is ahead (or held by something
-        # close beside): try the other side. Not while creeping on in the decision zone: at
-        # the edge of the room that is how a box beside the path is passed, and flipping
-        # there flies into it.
+        # close beside) for ``flip_after_s`` in all, without getting on: try the other side.
+        # Creeping on in the decision zone does not count: at the edge of the room that is
+        # how a box beside the path is passed, and flipping there flies into it.
         side = self.arbiter.side
         stopped = decision.zone == DANGER or (decision.zone != SAFE and decision.side == 0.0)
-        if stopped and side and side * prog.cross >= room - 0.05:
+        at_edge = side != 0.0 and side * prog.cross >= room - 0.05
+        if decision.zone in (SAFE, BLIND) or not at_edge or \
+                prog.along - self._cornered_at > cfg.flip_progress_m:
+            self._cornered_s, self._cornered_at = 0.0, prog.along
+        elif stopped:
             self._cornered_s += dt
             if self._cornered_s > cfg.flip_after_s:
                 self.arbiter.side = -side
-                self._cornered_s = 0.0
-        else:
-            self._cornered_s = 0.0
+                self._cornered_s, self._cornered_at = 0.0, prog.along
 
         # Heading: down the leg, turned toward the free side while avoiding.
         # The bias fades as the offset uses up the room on that side: turned toward a wall
