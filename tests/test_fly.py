@@ -26,7 +26,8 @@ def test_fly_to_room235_dry_run_lands_there(capsys):
     out = capsys.readouterr().out
     assert rc == 0, out[-2000:]
     assert "dock → room231 → room233 → junction → room235" in out
-    assert "leg 1/4" in out and "leg 4/4" in out and "(nsidora:nsidora.pt)" in out  # the default
+    # the default: NSIDORA, with the people the shipped detector finds
+    assert "leg 1/4" in out and "leg 4/4" in out and "(nsidora:nsidora.pt+people:people.pt)" in out
     assert "landed" in out and "from room235" in out
     miss = float(out.split("the drone is ")[1].split(" m from room235")[0])
     assert miss < 0.5
