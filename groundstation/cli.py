@@ -226,14 +226,11 @@ def _obstacle_model(args):
 def _with_people(model, detector: str, hfov_deg: float, dry_run: bool):
     """``model`` whose windows also see the people ``detector`` finds (``perception.fusion``);
     the model itself for --detector none and for the oracle (it sees people exactly)."""
-    if model is None or detector == "none":
-        return model
     if detector == "oracle":
         raise UsageError("fly has no --detector oracle (the oracle perception already sees "
                          "people): use people, hog, FILE or none")
-    from .perception.fusion import WithPeople
-    from .perception.people import make_detector
-    return WithPeople(model, make_detector(detector), hfov_deg)
+    from .perception.fusion import with_people
+    return with_people(model, detector, hfov_deg)
 
 
 def _fly_real(args, m, route, goal, model) -> int:

@@ -114,28 +114,20 @@ def test_obstacle_ahead_right_slows_and_moves_left():
     assert c.offset > 0.8 * held
 
 
-def test_blocked_at_the_edge_of_the_corridor_tries_the_other_side():
-    c = controller(FlightConfig(flip_after_s=1.0))
-    t = 0.0
-    for _ in range(200):
-        c.step(pose(5.0, c.offset), seen(1.0, 0.4, 0.9, t), t)
-        t += 0.05
-        if c.arbiter.side < 0:
-            break
-    assert c.arbiter.side == -1.0 and t < 6.0
-
-
-def test_stopped_on_and_off_at_the_edge_still_tries_the_other_side():
-    # The view flickers between danger and decision in front of a box that blocks this side:
-    # the drone gets nowhere, so the time stopped adds up and it flips.
+# Blocked on this side at the edge of the corridor: steadily, or with the view flickering
+# between danger and decision in front of the box (the drone gets nowhere either way, so the
+# time stopped adds up), it tries the other side.
+@pytest.mark.parametrize("centre,limit_s", [(lambda k: 0.4, 6.0),
+                                            (lambda k: 0.3 if k % 4 else 0.6, 8.0)])
+def test_blocked_at_the_edge_of_the_corridor_tries_the_other_side(centre, limit_s):
     c = controller(FlightConfig(flip_after_s=1.0))
     t = 0.0
     for k in range(400):
-        c.step(pose(5.0, c.offset), seen(1.0, 0.3 if k % 4 else 0.6, 0.9, t), t)
+        c.step(pose(5.0, c.offset), seen(1.0, centre(k), 0.9, t), t)
         t += 0.05
         if c.arbiter.side < 0:
             break
-    assert c.arbiter.side == -1.0 and t < 8.0
+    assert c.arbiter.side == -1.0 and t < limit_s
 
 
 def test_passing_a_box_at_the_edge_of_the_corridor_keeps_to_that_side():

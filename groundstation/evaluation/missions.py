@@ -106,13 +106,9 @@ def _load_model(perception: str, detector: str = "people"):
     None for the oracle."""
     if perception == "oracle":
         return None
+    from ..perception.fusion import with_people
     from ..perception.nsidora import NSIDORA
-    model = NSIDORA(perception)
-    if detector == "none":
-        return model
-    from ..perception.fusion import WithPeople
-    from ..perception.people import make_detector
-    return WithPeople(model, make_detector(detector))
+    return with_people(NSIDORA(perception), detector)
 
 
 def fly(mission: Mission, model=None) -> Outcome:

@@ -68,3 +68,13 @@ class WithPeople(ObstacleModel):
         boxes = [det.box for det in self.detector(frame.image)]
         left, centre, right = nearer_with_people(d.as_tuple(), boxes, w, h, self.hfov_deg)
         return WindowDistances(d.t, left, centre, right, d.source)
+
+
+def with_people(model: ObstacleModel | None, detector: str, hfov_deg: float = 90.0):
+    """``model`` with the people ``detector`` finds (what ``--detector`` names:
+    ``perception.people.make_detector``); the model itself for "none", and None (the
+    simulator's oracle, which sees people exactly) stays None."""
+    if model is None or detector == "none":
+        return model
+    from .people import make_detector
+    return WithPeople(model, make_detector(detector), hfov_deg)
