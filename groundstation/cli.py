@@ -186,7 +186,7 @@ def cmd_fly(args) -> int:
     print(f"{m.name}: {names}{alias}, {route.length:.1f} m in {len(route.legs)} legs")
     if args.inject and not args.dry_run:
         raise UsageError("--inject needs --dry-run: faults are injected into the simulator")
-    model = _with_people(_obstacle_model(args), args.detector, args.fov, args.dry_run)
+    model = _with_people(_obstacle_model(args), args.detector, args.fov)
     if not args.dry_run:
         return _fly_real(args, m, route, goal, model)
     return _fly_dry_run(args, m, route, goal, model)
@@ -223,7 +223,7 @@ def _obstacle_model(args):
     return NSIDORA(_model_path(args.perception))
 
 
-def _with_people(model, detector: str, hfov_deg: float, dry_run: bool):
+def _with_people(model, detector: str, hfov_deg: float):
     """``model`` whose windows also see the people ``detector`` finds (``perception.fusion``);
     the model itself for --detector none and for the oracle (it sees people exactly)."""
     if detector == "oracle":

@@ -132,23 +132,19 @@ def test_people_found_bring_the_windows_they_cover_nearer():
     from groundstation.types import Frame, WindowDistances
 
     w, h, f = 256, 160, 128.0  # 90° across 256 px: a focal length of 128 px
-    # A whole person 140 px tall left of the middle: 128 × 1.75 / 140 = 1.6 m, in the left and
-    # centre windows (they overlap). One across the middle counts on the side of the box's
-    # centre, so the drone passes on the other; one filling the middle half, on both.
-    assert nearer_with_people((3.0, 3.0, 3.0), [(70, 10, 106, 150)], w, h, 90.0) == \
-        pytest.approx((1.6, 1.6, 3.0))
-    assert nearer_with_people((3.0, 3.0, 3.0), [(100, 10, 136, 150)], w, h, 90.0) == \
-        pytest.approx((1.6, 1.6, 3.0))
-    assert nearer_with_people((3.0, 3.0, 3.0), [(122, 10, 158, 150)], w, h, 90.0) == \
-        pytest.approx((3.0, 1.6, 1.6))
-    assert nearer_with_people((3.0, 3.0, 3.0), [(60, 10, 200, 150)], w, h, 90.0) == \
-        pytest.approx((1.6, 1.6, 1.6))
-    assert nearer_with_people((3.0, 3.0, 3.0), [(200, 10, 236, 150)], w, h, 90.0) == \
-        pytest.approx((3.0, 3.0, 1.6))
-    # Cut by the top and bottom: the range comes from the width (128 × 0.5 / 100 = 0.64 m);
-    # a nearer window keeps its own distance.
-    assert nearer_with_people((2.0, 0.5, 2.0), [(20, 0, 120, 160)], w, h, 90.0) == \
-        pytest.approx((0.64, 0.5, 2.0))
+    # (seen, boxes, expected). A whole person 140 px tall: 128 × 1.75 / 140 = 1.6 m. Left of
+    # the middle: the left and centre windows (they overlap). Across the middle: on the side of
+    # the box's centre, so the drone passes on the other. Filling the middle half: all three.
+    # Cut by the top and bottom: the range from the width (128 × 0.5 / 100 = 0.64 m); a nearer
+    # window keeps its own distance.
+    cases = [((3.0, 3.0, 3.0), (70, 10, 106, 150), (1.6, 1.6, 3.0)),
+             ((3.0, 3.0, 3.0), (100, 10, 136, 150), (1.6, 1.6, 3.0)),
+             ((3.0, 3.0, 3.0), (122, 10, 158, 150), (3.0, 1.6, 1.6)),
+             ((3.0, 3.0, 3.0), (60, 10, 200, 150), (1.6, 1.6, 1.6)),
+             ((3.0, 3.0, 3.0), (200, 10, 236, 150), (3.0, 3.0, 1.6)),
+             ((2.0, 0.5, 2.0), (20, 0, 120, 160), (0.64, 0.5, 2.0))]
+    for seen, box, expected in cases:
+        assert nearer_with_people(seen, [box], w, h, 90.0) == pytest.approx(expected), box
     assert nearer_with_people((2.0, 1.0, 0.8), [], w, h, 90.0) == (2.0, 1.0, 0.8)
 
     class Network(ObstacleModel):

@@ -304,13 +304,8 @@ def test_a_person_off_their_path_turns_round_at_its_end_on_the_same_side():
 
     w = Walker([(0.0, 0.0), (4.0, 0.0)], 1.0, Appearance.random(np.random.default_rng(0)))
     w.aside = 0.5  # stepped to their left (north, walking east)
-
-    def where():
-        x, y, heading, _ = w.at(w.travelled)
-        return x - math.sin(heading) * w.aside, y + math.cos(heading) * w.aside
-
     w.walk_on(3.9)
-    x0, y0 = where()
+    x0, y0, _, _ = w.where()
     w.walk_on(0.2)  # past the end: now walking west, still north of the path
-    x1, y1 = where()
+    x1, y1, _, _ = w.where()
     assert math.dist((x0, y0), (x1, y1)) < 0.25 and y1 == pytest.approx(0.5)

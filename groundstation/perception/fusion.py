@@ -14,17 +14,18 @@ import math
 
 from ..types import WindowDistances
 from . import ObstacleModel
-from .people import PERSON_HEIGHT_M, PersonDetector, range_from_box
+from .nsidora import WINDOWS
+from .people import PersonDetector, range_from_box
 
 PERSON_WIDTH_M = 0.5  # shoulders and arms: the range from a box whose head or feet are cut
-# The three windows are the left, middle and right halves of the picture (the network's 8
-# feature columns, 4 to a window, overlapping by 2: perception/nsidora.py).
+# The network's windows as fractions of the picture's width (left, centre, right halves).
+SPANS = tuple((c0 / WINDOWS[-1][1], c1 / WINDOWS[-1][1]) for c0, c1 in WINDOWS)
 
 
 def person_range(box, focal_px: float, image_height: int) -> float:
     """Metres to a person from their box: its height, or its width when the picture cuts it
     (near people fill it from top to bottom)."""
-    r = range_from_box(box, focal_px, image_height, PERSON_HEIGHT_M)
+    r = range_from_box(box, focal_px, image_height)
     if r is not None:
         return r
     x0, _, x1, _ = box
@@ -39,16 +40,16 @@ def nearer_with_people(d: tuple[float, float, float], boxes, width: int, height:
     arbiter turns away from the nearer side, so the drone passes a person on the side they
     are not on — the side they step away from it to."""
     focal = (width / 2) / math.tan(math.radians(hfov_deg) / 2)
+    (l0, l1), (c0, c1), (r0, r1) = ((a * width, b * width) for a, b in SPANS)
     out = list(d)
-    for x0, y0, x1, y1 in boxes:
-        r = person_range((x0, y0, x1, y1), focal, height)
-        mid = (x0 + x1) / 2
-        hits = (x0 < 0.25 * width or (x0 < 0.5 * width and mid < 0.5 * width),
-                x0 < 0.75 * width and x1 > 0.25 * width,
-                x1 > 0.75 * width or (x1 > 0.5 * width and mid >= 0.5 * width))
-        for k, hit in enumerate(hits):
-            if hit:
-                out[k] = min(out[k], r)
+    for box in boxes:
+        x0, _, x1, _ = box
+        r = person_range(box, focal, height)
+        mid, half = (x0 + x1) / 2, width / 2
+        hits = (x0 < (l0 + l1) / 2 or (x0 < l1 and mid < half),
+                x0 < c1 and x1 > c0,
+                x1 > (r0 + r1) / 2 or (x1 > r0 and mid >= half))
+        out = [min(v, r) if hit else v for v, hit in zip(out, hits)]
     return out[0], out[1], out[2]
 
 

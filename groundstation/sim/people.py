@@ -87,6 +87,13 @@ class Walker:
         heading = math.atan2(d[1], d[0]) + (math.pi if backwards else 0.0)
         return float(p[0]), float(p[1]), heading, 2 * math.pi * travelled / STRIDE
 
+    def where(self) -> tuple[float, float, float, float]:
+        """(x, y, heading rad, gait phase rad) where the person stands now: on their path
+        ``travelled`` metres on, ``aside`` metres to its left."""
+        x, y, heading, phase = self.at(self.travelled)
+        return (x - math.sin(heading) * self.aside, y + math.cos(heading) * self.aside,
+                heading, phase)
+
     def walking_back(self, travelled: float) -> bool:
         """Whether ``travelled`` metres on, the person is on the way back along the path."""
         return self.length > 0 and travelled % (2 * self.length) > self.length

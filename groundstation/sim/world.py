@@ -363,9 +363,8 @@ class MapWorld:
                     if w.waited > PATIENCE_S:  # blocked for long: turn back, as people do
                         w.turn_around()
                         w.waited = 0.0
-                x, y, heading, phase = w.at(w.travelled)
-                d.mocap_pos[mocap] = (x - math.sin(heading) * w.aside,
-                                      y + math.cos(heading) * w.aside, 0.0)
+                x, y, heading, phase = w.where()
+                d.mocap_pos[mocap] = (x, y, 0.0)
                 d.mocap_quat[mocap] = _quat_from_euler(heading)
                 for name, angle in w.joint_angles(phase).items():
                     d.qpos[joints[name]] = angle
@@ -394,11 +393,7 @@ class MapWorld:
 
     def people_states(self) -> list[tuple[float, float, float]]:
         """(x, y, heading rad) of every person now."""
-        out = []
-        for w in self.walkers:
-            x, y, heading, _ = w.at(w.travelled)
-            out.append((x - math.sin(heading) * w.aside, y + math.cos(heading) * w.aside, heading))
-        return out
+        return [w.where()[:3] for w in self.walkers]
 
     def _place_drone(self, x, y, z, yaw_rad=0.0, pitch=0.0, roll=0.0) -> None:
         d = self.data
