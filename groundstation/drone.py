@@ -35,6 +35,7 @@ import contextlib
 import logging
 import math
 import os
+import threading
 import time
 
 from cflib.crazyflie import Crazyflie
@@ -96,6 +97,28 @@ class Telemetry:
         return self.link_channel.__aiter__()
 
 
+async def _reply(fut: asyncio.Future, timeout: float):
+    """``await fut`` (resolved from cflib's threads), or TimeoutError after ``timeout`` wall
+    seconds: asyncio's own timers stand still while a simulated clock is held."""
+    loop = asyncio.get_running_loop()
+
+    def expire():
+        if not fut.done():
+            fut.set_exception(TimeoutError())
+
+    def on_timer():
+        with contextlib.suppress(RuntimeError):
+            loop.call_soon_threadsafe(expire)
+
+    timer = threading.Timer(timeout, on_timer)
+    timer.daemon = True
+    timer.start()
+    try:
+        return await fut
+    finally:
+        timer.cancel()
+
+
 class Drone:
     """One Crazyflie. ``rate_hz``: setpoint stream rate; ``telemetry_hz``: pose log rate."""
 
@@ -130,6 +153,11 @@ class Drone:
     async def connect(self, uri: str, timeout: float = 5.0) -> None:
         """Open the link and download the TOCs and parameters, or raise ConnectError within
         ``timeout`` seconds (cflib alone would wait for ever)."""
+        # On the simulated clock the handshake takes no simulated time (its replies are
+        # synchronous), so every dry run takes off at the same instant.
+        await self._open(uri, timeout, clock.held)
+
+    async def _open(self, uri: str, timeout: float, pace) -> None:
         install_sim_driver()
         loop = self._loop = asyncio.get_running_loop()
         self._lost = asyncio.Event()
@@ -155,10 +183,10 @@ class Drone:
         cf.link_statistics.latency_updated.add_callback(
             lambda ms: threadsafe(self._on_link_stat, None, ms))
         started = time.monotonic()
-        with clock.realtime():
+        with pace():
             cf.open_link(uri)
             try:
-                await asyncio.wait_for(done, timeout)
+                await _reply(done, timeout)
             except TimeoutError:
                 await self._close_link()
                 raise ConnectError(
@@ -252,8 +280,10 @@ class Drone:
                 loop.call_soon_threadsafe(lambda: got.done() or got.set_result(value_s))
         self.cf.param.add_update_callback(group=group, name=pname, cb=on_update)
         try:
-            self.cf.param.set_value(name, value)
-            value_s = await asyncio.wait_for(got, timeout)
+            # cflib sends it from its parameter thread: the simulated clock waits for the echo.
+            with clock.held():
+                self.cf.param.set_value(name, value)
+                value_s = await _reply(got, timeout)
         except TimeoutError:
             raise ConnectError(f"no answer writing {name}: the link is not responding") from None
         finally:
@@ -477,7 +507,8 @@ class Drone:
         await self._stop_stream()
         self._log_configs.clear()
         await self._close_link()
-        await self.connect(self.uri, timeout=timeout)
+        # At wall pace on the simulated clock: whether it answers depends on time passing.
+        await self._open(self.uri, timeout, clock.realtime)
 
     # ------------------------------------------------------------------ shutdown
     async def disconnect(self) -> None:

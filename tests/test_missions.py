@@ -1,7 +1,7 @@
 """The mission evaluator: random missions flown end to end, and its report."""
 import json
 
-from groundstation.evaluation.missions import (Mission, Outcome, evaluate, make_missions,
+from groundstation.evaluation.missions import (Mission, Outcome, evaluate, fly, make_missions,
                                                plot, summary)
 from groundstation.maps import load_map
 from groundstation.planner import plan
@@ -57,3 +57,12 @@ def test_failures_are_counted_by_cause_and_drawn(tmp_path):
     assert s["path_over_route"] == 21.0 / 20.0
     plot(outcome(False, "timeout"), tmp_path / "f.png")
     assert (tmp_path / "f.png").stat().st_size > 1000
+
+
+def test_a_mission_flown_twice_flies_the_same_path():
+    # The lockstep clock holds still through the connection and parameter round trips and
+    # lets every packet of an instant be handled before its timers: repeatable to the bit.
+    mission = next(m for m in make_missions(["maps/lab.yaml"], 8, 0, max_route_m=12.0)
+                   if m.obstacles and m.people)
+    a, b = fly(mission), fly(mission)
+    assert a.trajectory == b.trajectory and a.people == b.people and len(a.trajectory) > 50

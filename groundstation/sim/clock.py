@@ -15,8 +15,13 @@ pytest plugin, extended to a simulator and to cflib's threads):
   time stands still: that work takes no simulated time; work on an explicit pool (rendering,
   inference) is waited for at once, so its result lands in the same order among the events
   of its instant in every run, which keeps results deterministic;
-- :meth:`LockstepLoop.realtime` runs a section at wall-clock pace (the connection handshake,
-  whose packets cross several cflib threads).
+- :meth:`LockstepLoop.held` runs a section with the clock standing still while cflib's threads
+  talk to the simulator (the first connection handshake: its replies are synchronous, so it
+  takes no simulated time and every flight takes off at the same instant);
+  :meth:`LockstepLoop.realtime` runs one at wall-clock pace (a reconnection, whose outcome
+  depends on simulated time passing, e.g. a radio fault ending). Timeouts inside either
+  section must be wall-clock ones (``threading.Timer``), as asyncio's timers stand still
+  with a held clock.
 
 cflib's own timers (resends every 0.2 s, link pings every 100 ms) run on wall time, which is
 harmless: the in-process link never loses a reply, so resends never fire.
@@ -64,6 +69,8 @@ class _LockstepSelector(selectors.BaseSelector):
         events = self._real.select(0)
         if events or timeout == 0:
             return events
+        if loop.held_depth:
+            return self._real.select(SLICE_S)  # only another thread can wake us
         if loop.realtime_depth:
             wait = SLICE_S if timeout is None else min(timeout, SLICE_S)
             t0 = time.monotonic()
@@ -90,6 +97,7 @@ class LockstepLoop(asyncio.SelectorEventLoop):
         self._links: set = set()
         self._pending_jobs = 0
         self.realtime_depth = 0
+        self.held_depth = 0
         self._selector = _LockstepSelector(self._selector, self)
         self.wall_started = time.monotonic()
 
@@ -124,10 +132,11 @@ class LockstepLoop(asyncio.SelectorEventLoop):
             for sim in self._sims:
                 sim.advance_to(step)
             self._now = step
-            if step < target:
-                self._quiesce()
-                if self._real_events_ready():
-                    return
+            # Also at the target: a packet sent at the instant a timer falls due must be
+            # handled before it, in every run (it raced the timer).
+            self._quiesce()
+            if step < target and self._real_events_ready():
+                return
 
     def _real_events_ready(self) -> bool:
         return bool(self._selector._real.select(0))
@@ -141,9 +150,18 @@ class LockstepLoop(asyncio.SelectorEventLoop):
         finally:
             self.realtime_depth -= 1
 
+    @contextlib.contextmanager
+    def held(self):
+        """Run the enclosed section with the clock standing still."""
+        self.held_depth += 1
+        try:
+            yield
+        finally:
+            self.held_depth -= 1
+
     # executor work holds the clock -------------------------------------------------
     def run_in_executor(self, executor, func, *args):
-        if executor is not None and not self.realtime_depth:
+        if executor is not None and not (self.realtime_depth or self.held_depth):
             # Work on an explicit pool (rendering, inference) runs on its thread while the
             # loop waits for it: its result then lands at the same point among the events of
             # that instant in every run (left to finish whenever its thread did, it raced the
@@ -172,6 +190,12 @@ def realtime():
     """``with clock.realtime():`` — wall-clock pace on a lockstep loop, a no-op elsewhere."""
     loop = asyncio.get_running_loop()
     return loop.realtime() if isinstance(loop, LockstepLoop) else contextlib.nullcontext()
+
+
+def held():
+    """``with clock.held():`` — the clock stands still on a lockstep loop; a no-op elsewhere."""
+    loop = asyncio.get_running_loop()
+    return loop.held() if isinstance(loop, LockstepLoop) else contextlib.nullcontext()
 
 
 def run(main: Callable[[], Awaitable[Any]] | Awaitable[Any], sims: Iterable = ()) -> Any:
