@@ -141,23 +141,21 @@ class LockstepLoop(asyncio.SelectorEventLoop):
     def _real_events_ready(self) -> bool:
         return bool(self._selector._real.select(0))
 
-    @contextlib.contextmanager
     def realtime(self):
         """Run the enclosed section at wall-clock pace."""
-        self.realtime_depth += 1
-        try:
-            yield
-        finally:
-            self.realtime_depth -= 1
+        return self._deeper("realtime_depth")
 
-    @contextlib.contextmanager
     def held(self):
         """Run the enclosed section with the clock standing still."""
-        self.held_depth += 1
+        return self._deeper("held_depth")
+
+    @contextlib.contextmanager
+    def _deeper(self, depth: str):
+        setattr(self, depth, getattr(self, depth) + 1)
         try:
             yield
         finally:
-            self.held_depth -= 1
+            setattr(self, depth, getattr(self, depth) - 1)
 
     # executor work holds the clock -------------------------------------------------
     def run_in_executor(self, executor, func, *args):
@@ -188,14 +186,17 @@ class LockstepLoop(asyncio.SelectorEventLoop):
 
 def realtime():
     """``with clock.realtime():`` — wall-clock pace on a lockstep loop, a no-op elsewhere."""
-    loop = asyncio.get_running_loop()
-    return loop.realtime() if isinstance(loop, LockstepLoop) else contextlib.nullcontext()
+    return _section("realtime")
 
 
 def held():
     """``with clock.held():`` — the clock stands still on a lockstep loop; a no-op elsewhere."""
+    return _section("held")
+
+
+def _section(kind: str):
     loop = asyncio.get_running_loop()
-    return loop.held() if isinstance(loop, LockstepLoop) else contextlib.nullcontext()
+    return getattr(loop, kind)() if isinstance(loop, LockstepLoop) else contextlib.nullcontext()
 
 
 def run(main: Callable[[], Awaitable[Any]] | Awaitable[Any], sims: Iterable = ()) -> Any:
