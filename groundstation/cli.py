@@ -581,10 +581,11 @@ def cmd_eval_missions(args) -> int:
     from .maps import load_map
     for path in args.maps:
         load_map(path)
-    if perception != "oracle" and args.detector != "none":
+    fused = perception != "oracle" and args.detector != "none"  # as fusion.with_people
+    if fused:
         from .perception.people import make_detector
         make_detector(args.detector)  # a missing or bad detector fails here, not in a worker
-    people = "" if perception == "oracle" or args.detector == "none" else f" + {args.detector}"
+    people = f" + {args.detector}" if fused else ""
     print(f"{args.n} missions on {', '.join(Path(p).stem for p in args.maps)} (seed "
           f"{args.seed}), perception: {Path(perception).name}{people}, {args.jobs} "
           f"process(es)", flush=True)

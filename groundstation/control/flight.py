@@ -104,12 +104,11 @@ class FlightController:
         # Creeping on in the decision zone does not count: at the edge of the room that is
         # how a box beside the path is passed, and flipping there flies into it.
         side = self.arbiter.side
-        stopped = decision.zone == DANGER or (decision.zone != SAFE and decision.side == 0.0)
         at_edge = side != 0.0 and side * prog.cross >= room - 0.05
         if decision.zone in (SAFE, BLIND) or not at_edge or \
                 prog.along - self._cornered_at > cfg.flip_progress_m:
             self._cornered_s, self._cornered_at = 0.0, prog.along
-        elif stopped:
+        elif decision.zone == DANGER or decision.side == 0.0:  # stopped, or held
             self._cornered_s += dt
             if self._cornered_s > cfg.flip_after_s:
                 self.arbiter.side = -side
