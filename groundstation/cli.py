@@ -411,7 +411,7 @@ def cmd_dataset_depth(args) -> int:
     with tqdm(total=args.frames, initial=have, unit="frame", desc="rendering",
               disable=args.quiet) as bar:
         n = generate(out, args.maps, args.frames, args.seed, progress=bar.update,
-                     frames_per_flight=args.flight_frames)
+                     frames_per_flight=args.flight_frames, facing_boxes=args.facing_boxes)
     print(f"{out}: {n} frames with window labels (labels.csv, frames/)")
     return 0
 
@@ -906,6 +906,9 @@ def build_parser() -> argparse.ArgumentParser:
     ddepth.add_argument("--flight-frames", type=_positive_int, default=16,
                         help="consecutive frames per flight (16; the two-stream model needs "
                              "2 or more): fewer gives more distinct views for the same frames")
+    ddepth.add_argument("--facing-boxes", type=_number(0.0, 1.0), default=0.0, metavar="P",
+                        help="fraction of flights that start 0.08-1.4 m in front of a box, "
+                             "facing it (0; with it, 2-5 boxes a building instead of 0-3)")
     ddepth.set_defaults(func=cmd_dataset_depth)
     dheading = _dataset_parser(
         dataset_sub, "heading", "person crops with their walking direction",
@@ -952,6 +955,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "with AMX or AVX-512 BF16")
     tdepth.add_argument("--max-steps", type=int, default=0,
                         help="stop each epoch after this many steps (smoke tests)")
+    tdepth.add_argument("--init", metavar="FILE",
+                        help="fine-tune: start from this checkpoint's weights (same model, "
+                             "head and discretization) with a fresh optimizer and schedule")
     tdepth.set_defaults(func=cmd_train_depth)
 
     theading = _train_parser(

@@ -35,6 +35,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from .errors import UsageError
@@ -153,6 +154,71 @@ class CorridorMap:
             xs += [r.center[0] - r.size[0] / 2, r.center[0] + r.size[0] / 2]
             ys += [r.center[1] - r.size[1] / 2, r.center[1] + r.size[1] / 2]
         return min(xs), min(ys), max(xs), max(ys)
+
+
+# ---------------------------------------------------------------------- free-space geometry
+def free_rectangles(m: CorridorMap) -> list[np.ndarray]:
+    """Every free rectangle as its four corners, counter-clockwise."""
+    rects = []
+    for c in m.corridors:
+        (x0, y0), (x1, y1) = c.ends
+        length = math.dist(c.ends[0], c.ends[1])
+        u = np.array([(x1 - x0) / length, (y1 - y0) / length]) if length > 0 else np.array([1.0, 0])
+        n = np.array([-u[1], u[0]])
+        h = c.width / 2
+        p0, p1 = np.array([x0, y0]) - u * h, np.array([x1, y1]) + u * h
+        rects.append(np.array([p0 - n * h, p1 - n * h, p1 + n * h, p0 + n * h]))
+    for r in m.rooms:
+        (cx, cy), (sx, sy) = r.center, r.size
+        rects.append(np.array([[cx - sx / 2, cy - sy / 2], [cx + sx / 2, cy - sy / 2],
+                               [cx + sx / 2, cy + sy / 2], [cx - sx / 2, cy + sy / 2]]))
+    return rects
+
+
+def clip_segment(a: np.ndarray, b: np.ndarray, poly: np.ndarray) -> tuple[float, float] | None:
+    """The parameter interval of segment a→b inside convex CCW ``poly`` (Cyrus–Beck)."""
+    t0, t1, d = 0.0, 1.0, b - a
+    for i in range(len(poly)):
+        q, e = poly[i], poly[(i + 1) % len(poly)] - poly[i]
+        out = np.array([e[1], -e[0]])  # outward normal of a CCW edge
+        num, den = -float(out @ (a - q)), float(out @ d)
+        if abs(den) < 1e-12:
+            if num < 0:
+                return None
+            continue
+        t = num / den
+        if den < 0:
+            t0 = max(t0, t)
+        else:
+            t1 = min(t1, t)
+        if t0 > t1:
+            return None
+    return t0, t1
+
+
+def free_distance(m: CorridorMap, x: float, y: float, angle: float, reach: float = 5.0,
+                  above: float = 0.0) -> float:
+    """Metres from (x, y) along the horizontal ray at ``angle`` (rad, map frame) to the first
+    wall of the free space or map obstacle taller than ``above``; ``reach`` if none is nearer.
+    What a range sensor at that pose reads in an empty copy of the building."""
+    a = np.array([x, y], float)
+    b = a + reach * np.array([math.cos(angle), math.sin(angle)])
+    spans = sorted(s for r in free_rectangles(m) if (s := clip_segment(a, b, r)) is not None)
+    end = None
+    for t0, t1 in spans:  # the free stretch from the start: overlapping spans chained
+        if end is None:
+            if t0 <= 1e-9:
+                end = t1
+        elif t0 <= end + 1e-9:
+            end = max(end, t1)
+    end = 0.0 if end is None else end
+    for ob in m.obstacles:
+        if ob.height > above:
+            (x0, y0), (x1, y1) = ob.min, ob.max
+            box = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+            if (s := clip_segment(a, b, box)) is not None:
+                end = min(end, s[0])
+    return end * reach
 
 
 # ---------------------------------------------------------------------- loading and validation

@@ -29,6 +29,7 @@ from .camera import FrameSource
 from .channels import Latest
 from .control.avoidance import Zones
 from .control.flight import Command, FlightConfig, FlightController
+from .control.relocalise import Relocaliser
 from .control.safety import (CONTINUE, DOWN, ESTOP, HOVER, LAND, RECONNECT, Observed,
                              SafetyConfig, Supervisor, Trip)
 from .drone import Drone
@@ -57,6 +58,7 @@ class FlightReport:
     path_m: float  # path flown (estimate)
     route_m: float
     events: list[tuple[float, str]] = field(default_factory=list)
+    map_pose: Callable[[Pose], Pose] = lambda pose: pose  # the flight's estimate correction
 
 
 def time_limit(route: Route, cruise: float) -> float:
@@ -127,6 +129,7 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
         report.flight_s = flight_s
         report.wall_s = time.monotonic() - wall0
         final = await _settled_pose(drone)
+        final = report.map_pose(final) if final else None
         report.final = final
         report.miss_m = math.dist((final.x, final.y), goal.xy) if final else math.inf
         report.landed_at_goal = report.miss_m <= 0.5
@@ -232,7 +235,8 @@ def check_tasks(tasks) -> None:
 async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup, progress,
                   t_takeoff, limit_s, source) -> FlightReport:
     loop = asyncio.get_running_loop()
-    ctrl = FlightController(route, zones, config)
+    ctrl = FlightController(route, zones, config,
+                            Relocaliser(m, m.cruise_height) if config.relocalise else None)
     tm = drone.telemetry
     period = 1.0 / CONTROL_HZ
     next_tick = next_line = loop.time()
@@ -246,6 +250,8 @@ async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
         if d is not None and distances.version != checked:
             checked = distances.version
             sup.check_estimate(d.as_tuple(), d.source or source)
+        if pose:
+            pose = ctrl.map_pose(pose)
         left = ctrl.follower.update(pose.x, pose.y).left_total if pose else route.length
         link = tm.link_channel.value
         verdict = sup.check(Observed(
@@ -260,10 +266,11 @@ async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
             if holding:
                 progress(f"safety: {holding.split(' for ')[0]} cleared — going on")
                 holding = ""
-            cmd = ctrl.step(pose, d, now)
+            cmd = ctrl.step(tm.pose_channel.value, d, now)
             if cmd.arrived:
                 drone.set_hover(0.0, 0.0, 0.0)
-                return FlightReport(goal.id, False, 0.0, 0.0, pose, math.inf, path, route.length)
+                return FlightReport(goal.id, False, 0.0, 0.0, pose, math.inf, path, route.length,
+                                    map_pose=ctrl.map_pose)
             drone.set_hover(cmd.vx, cmd.vy, cmd.yaw_rate, m.cruise_height)
             if last_xy is not None:
                 path += math.dist(last_xy, (pose.x, pose.y))

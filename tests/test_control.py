@@ -166,3 +166,51 @@ def test_tour_visits_every_place_of_every_shipped_map():
         assert {p.id for p in r.places} == {p.id for p in m.places}
         for a, b in zip(r.legs, r.legs[1:]):
             assert a.end == b.start
+
+
+# ---------------------------------------------------------------------- re-localisation
+def _hall():
+    from groundstation.maps import parse_map
+    return parse_map({"name": "hall", "cruise_height": 1.0, "ceiling": 2.5,
+                      "places": [{"id": "a", "xy": [0.0, 0.0]}, {"id": "b", "xy": [6.0, 0.0]}],
+                      "corridors": [{"between": ["a", "b"], "width": 2.0}]})
+
+
+def test_free_distance_is_the_map_wall_along_a_ray():
+    from groundstation.maps import free_distance
+    m = _hall()  # free for x in [-1, 7], y in [-1, 1]
+    assert free_distance(m, 5.0, 0.0, 0.0) == pytest.approx(2.0)
+    assert free_distance(m, 5.0, 0.0, math.pi / 2) == pytest.approx(1.0)
+    assert free_distance(m, 5.0, 0.5, math.pi / 4) == pytest.approx(0.5 * math.sqrt(2))
+    assert free_distance(m, 0.0, 0.0, math.pi, reach=0.5) == pytest.approx(0.5)  # nothing nearer
+
+
+def test_readings_of_the_wall_ahead_pull_a_drifted_estimate_to_the_truth():
+    from groundstation.control.relocalise import Relocaliser
+    m = _hall()
+    reloc = Relocaliser(m, 1.0)
+    # 30 m flown with the estimate 0.3 m short: the drone is at x = 5.8, 1.17 m from the end
+    # wall's face as the camera (3 cm ahead) sees it; it believes it is at x = 5.5.
+    for k in range(301):
+        reloc.update(pose(k * 0.1 - 24.5, 0.0, t=k * 0.01), None)
+    for k in range(40):
+        t = 3.1 + k * 0.04
+        reloc.update(pose(5.5, 0.0, t=t), seen(3.0, 1.17, 3.0, t=t))
+    assert reloc.fixes == 40
+    assert reloc.correct(pose(5.5, 0.0)).x == pytest.approx(5.8, abs=0.05)
+    assert abs(reloc.correct(pose(5.5, 0.0)).y) < 0.01  # no information across
+    assert not reloc.update(pose(5.5, 0.0, t=9.0), seen(3, 1.17, 3, t=3.1 + 39 * 0.04))  # seen
+
+
+def test_a_box_before_the_wall_and_a_grazed_side_wall_leave_the_estimate_alone():
+    from groundstation.control.relocalise import Relocaliser
+    m = _hall()
+    reloc = Relocaliser(m, 1.0)
+    for k in range(100):
+        reloc.update(pose(k * 0.1 - 4.5, 0.0, t=k * 0.01), None)
+    assert not reloc.update(pose(5.5, 0.0, t=2.0), seen(3, 0.6, 3, t=2.0))  # a box 0.9 m nearer
+    # Down the middle of the corridor the window's edge grazes the side walls 2.2 m away
+    # only; off-centre it grazes one at 1.1 m: not a wall that faces the camera.
+    assert not reloc.update(pose(2.0, 0.5, t=2.1), seen(3, 1.0, 3, t=2.1))
+    assert reloc.fixes == 0 and reloc.offset.tolist() == [0.0, 0.0]
+

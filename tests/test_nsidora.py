@@ -145,6 +145,25 @@ def test_short_flights_give_more_views_for_the_same_frames(tmp_path):
     assert len({(r.x, r.y) for r in rows if r.seq == 0}) == 3  # three places, not one
 
 
+def test_facing_box_flights_start_close_in_front_of_a_box():
+    from groundstation.training.depth_data import _facing_box_pose, random_obstacles
+    lab = load_map("maps/lab.yaml")
+    rng = np.random.default_rng(7)
+    world = MapWorld(lab, 7, obstacles=random_obstacles(lab, rng, 4), people=[])
+    assert world.obstacles
+    near = []
+    for _ in range(30):
+        x, y, z, yaw = _facing_box_pose(lab, world, rng)
+        assert world.collision(x, y, z) is None
+        gap = min(math.hypot(max(b.min[0] - x, 0, x - b.max[0]), max(b.min[1] - y, 0, y - b.max[1]))
+                  for b in world.obstacles)
+        assert 0.08 - 1e-6 <= gap <= 1.4 + 0.36  # within reach of a face (or beside its edge)
+        near.append(min(world.window_distances(x, y, z, yaw)))
+    assert np.mean(np.array(near) < 1.0) > 0.5  # most of them see something within a metre
+    bare = MapWorld(lab, 7, people=[])
+    assert _facing_box_pose(lab, bare, rng) is None or bare.obstacles
+
+
 def _args(data, out, **kw):
     base = dict(data=[str(data)], out=str(out), discretization="nsid", head="ordinal",
                 model="nsidora", epochs=1, batch=8, lr=2e-3, seed=0, workers=0, bf16=False,
@@ -170,6 +189,24 @@ def test_a_tiny_training_run_lowers_the_loss_and_keeps_a_loadable_checkpoint(tin
     # Resume: the state file continues the run where it stopped.
     resumed = train(_args(tiny_set, out, epochs=5, resume=True))
     assert resumed["epoch"] == 5
+
+
+def test_fine_tuning_starts_from_the_given_weights_and_refuses_another_model(tiny_set, tmp_path):
+    from groundstation.errors import UsageError
+    from groundstation.training.train_depth import train
+    first = tmp_path / "first.pt"
+    train(_args(tiny_set, first, max_steps=3))
+    start, _ = checkpoint.load(first)
+    tuned = tmp_path / "tuned.pt"
+    train(_args(tiny_set, tuned, max_steps=1, lr=1e-6, init=str(first)))
+    after, ck = checkpoint.load(tuned)
+    assert ck["meta"]["init"] == str(first)
+    w0, w1 = dict(start.named_parameters()), dict(after.named_parameters())  # not BN's stats
+    assert all(torch.allclose(w0[k], w1[k], atol=1e-4) for k in w0)
+    fresh = dict(NSIDORNet(15).named_parameters())
+    assert not all(torch.allclose(w0[k], fresh[k], atol=1e-4) for k in w0)
+    with pytest.raises(UsageError, match="same model.*head: ordinal here coral"):
+        train(_args(tiny_set, tmp_path / "x.pt", head="coral", init=str(first)))
 
 
 def test_training_runs_under_torchrun_with_two_processes(tiny_set, tmp_path):

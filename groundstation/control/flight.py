@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from ..planner import Route
 from ..types import Pose, WindowDistances
 from .avoidance import BLIND, DANGER, SAFE, Arbiter, Decision, Zones
+from .relocalise import Relocaliser
 from .route import Progress, RouteFollower, wrap
 
 
@@ -47,6 +48,7 @@ class FlightConfig:
     flip_progress_m: float = 0.5  # m got on along the leg that forgets the time stopped
     goal_fade_m: float = 1.2  # offset and bias fade to zero over the last metres
     arrive_m: float = 0.15  # goal reached this close along the last leg
+    relocalise: bool = True  # correct the position estimate on the map's walls (relocalise.py)
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,8 +63,13 @@ class Command:
 
 
 class FlightController:
-    def __init__(self, route: Route, zones: Zones = Zones(), config: FlightConfig = FlightConfig()):
+    """``relocaliser``: corrects the drone's position estimate on the map's walls (see
+    ``relocalise``); every pose the controller uses is the corrected one (``map_pose``)."""
+
+    def __init__(self, route: Route, zones: Zones = Zones(), config: FlightConfig = FlightConfig(),
+                 relocaliser: Relocaliser | None = None):
         self.follower = RouteFollower(route)
+        self.relocaliser = relocaliser
         self.arbiter = Arbiter(zones)
         self.cfg = config
         self.offset = 0.0
@@ -72,8 +79,14 @@ class FlightController:
         self._along: float | None = None
         self._clear_m = math.inf  # m flown along the leg since the last obstacle reading
 
+    def map_pose(self, pose: Pose) -> Pose:
+        return self.relocaliser.correct(pose) if self.relocaliser else pose
+
     def step(self, pose: Pose, distances: WindowDistances | None, now: float) -> Command:
         cfg = self.cfg
+        if self.relocaliser:
+            self.relocaliser.update(pose, distances)
+        pose = self.map_pose(pose)
         dt = 0.0 if self._t is None else min(max(now - self._t, 0.0), 0.2)
         self._t = now
         prog = self.follower.update(pose.x, pose.y)

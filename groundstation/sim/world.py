@@ -23,7 +23,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen, no display needed; must 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..maps import CorridorMap, Obstacle  # noqa: E402
+from ..maps import CorridorMap, Obstacle, clip_segment, free_rectangles  # noqa: E402
 from .looks import Look  # noqa: E402
 from .people import Appearance, Walker, figure_xml  # noqa: E402
 
@@ -84,48 +84,9 @@ class CameraSpec:
 
 
 # ---------------------------------------------------------------------- free-space geometry
-def _rectangles(m: CorridorMap) -> list[np.ndarray]:
-    """Every free rectangle as its four corners, counter-clockwise."""
-    rects = []
-    for c in m.corridors:
-        (x0, y0), (x1, y1) = c.ends
-        length = math.dist(c.ends[0], c.ends[1])
-        u = np.array([(x1 - x0) / length, (y1 - y0) / length]) if length > 0 else np.array([1.0, 0])
-        n = np.array([-u[1], u[0]])
-        h = c.width / 2
-        p0, p1 = np.array([x0, y0]) - u * h, np.array([x1, y1]) + u * h
-        rects.append(np.array([p0 - n * h, p1 - n * h, p1 + n * h, p0 + n * h]))
-    for r in m.rooms:
-        (cx, cy), (sx, sy) = r.center, r.size
-        rects.append(np.array([[cx - sx / 2, cy - sy / 2], [cx + sx / 2, cy - sy / 2],
-                               [cx + sx / 2, cy + sy / 2], [cx - sx / 2, cy + sy / 2]]))
-    return rects
-
-
-def _clip(a: np.ndarray, b: np.ndarray, poly: np.ndarray) -> tuple[float, float] | None:
-    """The parameter interval of segment a→b inside convex CCW ``poly`` (Cyrus–Beck)."""
-    t0, t1, d = 0.0, 1.0, b - a
-    for i in range(len(poly)):
-        q, e = poly[i], poly[(i + 1) % len(poly)] - poly[i]
-        out = np.array([e[1], -e[0]])  # outward normal of a CCW edge
-        num, den = -float(out @ (a - q)), float(out @ d)
-        if abs(den) < 1e-12:
-            if num < 0:
-                return None
-            continue
-        t = num / den
-        if den < 0:
-            t0 = max(t0, t)
-        else:
-            t1 = min(t1, t)
-        if t0 > t1:
-            return None
-    return t0, t1
-
-
 def wall_segments(m: CorridorMap, probe: float = 0.02) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Boundary pieces of the free space as (start, end, outward unit normal)."""
-    rects = _rectangles(m)
+    rects = free_rectangles(m)
     walls = []
     for k, rect in enumerate(rects):
         for i in range(4):
@@ -137,7 +98,7 @@ def wall_segments(m: CorridorMap, probe: float = 0.02) -> list[tuple[np.ndarray,
             out = np.array([d[1], -d[0]]) / length
             cuts = {0.0, 1.0}
             for j, other in enumerate(rects):
-                if j != k and (span := _clip(a, b, other)) is not None:
+                if j != k and (span := clip_segment(a, b, other)) is not None:
                     cuts.update(min(max(t, 0.0), 1.0) for t in span)
             cuts = sorted(cuts)
             run = None

@@ -118,15 +118,38 @@ def _free_pose(m, world, rng) -> tuple[float, float, float, float]:
     raise UsageError(f"{m.source}: found no free place to put the camera")
 
 
+def _facing_box_pose(m, world, rng) -> tuple[float, float, float, float] | None:
+    """A pose 0.08–1.4 m in front of one face of a box, facing it (± 20°), shifted along the
+    face so that the box fills one, two or all three windows; None if the world has no box
+    with free space in front of it. The flights in which boxes were hit began here: from
+    ordinary poses a box face fills the view too rarely to be learnt."""
+    boxes = world.obstacles
+    for _ in range(100 if boxes else 0):
+        b = boxes[int(rng.integers(len(boxes)))]
+        nx, ny = [(-1, 0), (1, 0), (0, -1), (0, 1)][int(rng.integers(4))]
+        hx, hy = (b.max[0] - b.min[0]) / 2, (b.max[1] - b.min[1]) / 2
+        half_face = hy if nx else hx
+        d = float(rng.uniform(0.08, 1.4))
+        lateral = float(rng.uniform(-half_face - 0.35, half_face + 0.35))
+        x = (b.min[0] + b.max[0]) / 2 + nx * (hx + d) - ny * lateral
+        y = (b.min[1] + b.max[1]) / 2 + ny * (hy + d) + nx * lateral
+        z = float(rng.uniform(0.5, min(1.8, m.ceiling - 0.4)))
+        if m.is_free(x, y, margin=0.1) and not world.collision(x, y, z):
+            return x, y, z, math.degrees(math.atan2(-ny, -nx)) + float(rng.normal(0, 20))
+    return None
+
+
 def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
              world_seeds_per_map: int = 8, clutter: bool = True,
-             frames_per_flight: int = FRAMES_PER_FLIGHT) -> int:
+             frames_per_flight: int = FRAMES_PER_FLIGHT, facing_boxes: float = 0.0) -> int:
     """Render ``frames`` frames into ``out`` (resumable: existing rows are kept and the count
     continues), ``frames_per_flight`` consecutive frames a flight; the building and its look
     change every ``4 × FRAMES_PER_FLIGHT`` frames or 4 flights, whichever is more (building a
     world costs about 20 frames' rendering). ``clutter=False`` leaves out random obstacles
     and people (the map's own obstacles stay), so a frame's world is rebuilt from its map and
-    world seed alone. Returns the number of frames in the set."""
+    world seed alone. ``facing_boxes``: the fraction of flights that start close in front of a
+    box (see ``_facing_box_pose``); with it, each building gets 2–5 boxes instead of 0–3.
+    Returns the number of frames in the set."""
     from ..sim.camera import Artefacts
     from ..sim.world import MapWorld
 
@@ -152,7 +175,8 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
                 mi = int(rng.integers(len(loaded)))
                 m = loaded[mi]
                 wseed = int(seed * 1000 + rng.integers(world_seeds_per_map * 1000))
-                obstacles = random_obstacles(m, rng, int(rng.integers(0, 4))) if clutter else []
+                n_boxes = int(rng.integers(2, 6) if facing_boxes else rng.integers(0, 4))
+                obstacles = random_obstacles(m, rng, n_boxes) if clutter else []
                 people = [(p.path, p.speed) for p in m.people] + [
                     ([tuple(c.ends[0]), tuple(c.ends[1])], float(rng.uniform(0.6, 1.4)))
                     for c in rng.choice(m.corridors, int(rng.integers(0, 3)))] if clutter else []
@@ -161,7 +185,9 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
             artefacts = Artefacts(noise=float(rng.uniform(0, 10)), blur=float(rng.uniform(0, 1.2)),
                                   colour_shift=float(rng.uniform(0, 10)),
                                   chroma_offset=int(rng.integers(0, 3)), dropout=0.02)
-            x, y, z, yaw = _free_pose(m, world, rng)
+            pose = _facing_box_pose(m, world, rng) \
+                if facing_boxes and rng.random() < facing_boxes else None
+            x, y, z, yaw = pose or _free_pose(m, world, rng)
             speed, yaw_rate = rng.uniform(0.0, 0.8), rng.normal(0, 30)
             t0 = float(rng.uniform(0, 60))
             for k in range(min(frames_per_flight, frames - done)):
@@ -191,7 +217,8 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
             flight += 1
         if world is not None:
             world.close()
-    info = {"frames": done, "maps": maps, "seed": seed, "fields": FIELDS}
+    info = {"frames": done, "maps": maps, "seed": seed, "fields": FIELDS,
+            "flight_frames": frames_per_flight, "facing_boxes": facing_boxes}
     (out / "info.json").write_text(json.dumps(info, indent=1))
     return done
 

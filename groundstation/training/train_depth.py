@@ -96,6 +96,8 @@ def train(args) -> dict:
               "discretization": {"strategy": disc.strategy, "K": disc.K, "d_low": disc.d_low,
                                  "d_high": disc.d_high, "D0": disc.D0, "DK": disc.DK}}
     model = TwoStreamNet() if kind == "two-stream" else NSIDORNet(disc.K, args.head)
+    if getattr(args, "init", None):
+        _init_from(model, args.init, config)
     model = model.to(memory_format=torch.channels_last)
     device = "cpu"  # autocast's device type; the model stays on the CPU here
     train_set = DepthFrames(args.data, "train")
@@ -200,9 +202,23 @@ def validate(model, frames: DepthFrames, disc, kind, args) -> dict:
     return evaluate_predictions(np.concatenate(preds), np.concatenate(trues), disc)
 
 
+def _init_from(model, path: str, config: dict) -> None:
+    """Load ``path``'s weights into ``model`` for fine-tuning, or a one-line error when the
+    checkpoint is another model, head or discretization."""
+    _, ck = checkpoint.load(path)
+    theirs = {k: ck["config"].get(k) for k in config}
+    if theirs != config:
+        diff = ", ".join(f"{k}: {theirs[k]} here {config[k]}" for k in config
+                         if theirs[k] != config[k])
+        raise UsageError(f"{path}: --init needs a checkpoint of the same model ({diff}); "
+                         f"pass the matching --model/--head/--discretization")
+    model.load_state_dict(ck["state_dict"])
+
+
 def _meta(args, record, history) -> dict:
     return {"command": " ".join([Path(sys.argv[0]).name] + sys.argv[1:]),
             "seed": args.seed, "data": [str(d) for d in args.data],
+            "init": getattr(args, "init", None),
             "date": datetime.date.today().isoformat(), "epochs": record["epoch"],
             "val": {k: v for k, v in record.items() if isinstance(v, (int, float))},
             "history": json.dumps(history)}
