@@ -214,3 +214,17 @@ def test_a_box_before_the_wall_and_a_grazed_side_wall_leave_the_estimate_alone()
     assert not reloc.update(pose(2.0, 0.5, t=2.1), seen(3, 1.0, 3, t=2.1))
     assert reloc.fixes == 0 and reloc.offset.tolist() == [0.0, 0.0]
 
+
+
+def test_the_controller_flies_on_the_corrected_pose():
+    from groundstation.control.relocalise import Relocaliser
+    m = _hall()
+    route = plan(m, "b", "a")
+    ctrl = FlightController(route, relocaliser=Relocaliser(m, 1.0))
+    for k in range(301):  # 30 m of drift-prone flight, then the end wall read 0.3 m nearer
+        ctrl.relocaliser.update(pose(k * 0.1 - 24.5, 0.0, t=k * 0.01), None)
+    for k in range(40):
+        t = 3.1 + k * 0.04
+        cmd = ctrl.step(pose(5.5, 0.0, t=t), seen(3.0, 1.17, 3.0, t=t), t)
+    assert ctrl.map_pose(pose(5.5, 0.0)).x == pytest.approx(5.8, abs=0.05)
+    assert cmd.progress.left_total == pytest.approx(0.2, abs=0.05)  # 6 − 5.8, not 6 − 5.5

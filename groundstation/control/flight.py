@@ -48,7 +48,7 @@ class FlightConfig:
     flip_progress_m: float = 0.5  # m got on along the leg that forgets the time stopped
     goal_fade_m: float = 1.2  # offset and bias fade to zero over the last metres
     arrive_m: float = 0.15  # goal reached this close along the last leg
-    relocalise: bool = True  # correct the position estimate on the map's walls (relocalise.py)
+    relocalise: bool = False  # fix the estimate on the map's walls (relocalise.py): no gain yet
 
 
 @dataclass(frozen=True, slots=True)

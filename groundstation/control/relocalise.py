@@ -1,6 +1,8 @@
 """Re-localisation on the map's walls: the Flow deck's position estimate drifts (its optical
 flow has a scale error of about 1 % and a random walk; a 36 m route ends 0.3–0.7 m off), so
-the ground station keeps a map-frame correction of it, fixed from what NSIDORA reads.
+the ground station can keep a map-frame correction of it, fixed from what NSIDORA reads
+(``FlightConfig(relocalise=True)``; off by default: over 100 missions NSIDORA's wall readings
+were not yet good enough for it to gain, see ``docs/flight.md``).
 
 When the centre window should see a wall of the map close by (0.5–1.8 m: NSIDORA's decision
 area, where its classes are finest — that is at every corner, where the drone stops in front of
@@ -40,7 +42,8 @@ class Relocaliser:
     """``correct(pose)`` gives the pose in the map frame; ``update(pose, distances)`` takes a
     new NSIDORA reading into the correction. Both take the drone's own estimate."""
 
-    def __init__(self, m: CorridorMap, height: float, config: RelocaliseConfig = RelocaliseConfig()):
+    def __init__(self, m: CorridorMap, height: float,
+                 config: RelocaliseConfig = RelocaliseConfig()):
         self.map, self.height, self.cfg = m, height, config
         self.offset = np.zeros(2)  # added to the estimate
         self.P = np.eye(2) * config.start_std_m ** 2
@@ -70,7 +73,7 @@ class Relocaliser:
             return False
         self._seen_t = d.t
         p = self.correct(pose)
-        lag = min(max(pose.t - d.t, 0.0), 0.2)  # the frame is older than the pose: where it was taken
+        lag = min(max(pose.t - d.t, 0.0), 0.2)  # the frame is older: where it was taken
         px, py = p.x - pose.vx * lag, p.y - pose.vy * lag
         yaw = math.radians(p.yaw)
         cx, cy = px + cfg.forward_m * math.cos(yaw), py + cfg.forward_m * math.sin(yaw)
@@ -80,7 +83,8 @@ class Relocaliser:
         expected = ranges[k]
         # Only a wall that faces the camera: one seen at the window's edge (a corridor's side
         # wall, grazed) moves with every degree of yaw, and NSIDORA reads it worst.
-        if not cfg.near_m <= expected <= cfg.far_m or abs(self._fan[k]) > math.radians(cfg.facing_deg):
+        facing = abs(self._fan[k]) <= math.radians(cfg.facing_deg)
+        if not (cfg.near_m <= expected <= cfg.far_m and facing):
             return False
         u = np.array([math.cos(yaw + self._fan[k]), math.sin(yaw + self._fan[k])])
         # The reading is the true range; the map's from the estimate is short by the error
