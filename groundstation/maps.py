@@ -197,13 +197,15 @@ def clip_segment(a: np.ndarray, b: np.ndarray, poly: np.ndarray) -> tuple[float,
 
 
 def free_distance(m: CorridorMap, x: float, y: float, angle: float, reach: float = 5.0,
-                  above: float = 0.0) -> float:
+                  above: float = 0.0, rects: list[np.ndarray] | None = None) -> float:
     """Metres from (x, y) along the horizontal ray at ``angle`` (rad, map frame) to the first
     wall of the free space or map obstacle taller than ``above``; ``reach`` if none is nearer.
-    What a range sensor at that pose reads in an empty copy of the building."""
+    What a range sensor at that pose reads in an empty copy of the building. ``rects``: the
+    map's ``free_rectangles``, for callers that cast many rays."""
     a = np.array([x, y], float)
     b = a + reach * np.array([math.cos(angle), math.sin(angle)])
-    spans = sorted(s for r in free_rectangles(m) if (s := clip_segment(a, b, r)) is not None)
+    rects = free_rectangles(m) if rects is None else rects
+    spans = sorted(s for r in rects if (s := clip_segment(a, b, r)) is not None)
     end = None
     for t0, t1 in spans:  # the free stretch from the start: overlapping spans chained
         if end is None:

@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..maps import CorridorMap, free_distance
+from ..maps import CorridorMap, free_distance, free_rectangles
 from ..types import Pose, WindowDistances
 
 
@@ -45,6 +45,7 @@ class Relocaliser:
     def __init__(self, m: CorridorMap, height: float,
                  config: RelocaliseConfig = RelocaliseConfig()):
         self.map, self.height, self.cfg = m, height, config
+        self._rects = free_rectangles(m)
         self.offset = np.zeros(2)  # added to the estimate
         self.P = np.eye(2) * config.start_std_m ** 2
         self.fixes = 0  # readings taken in
@@ -77,7 +78,7 @@ class Relocaliser:
         px, py = p.x - pose.vx * lag, p.y - pose.vy * lag
         yaw = math.radians(p.yaw)
         cx, cy = px + cfg.forward_m * math.cos(yaw), py + cfg.forward_m * math.sin(yaw)
-        ranges = [free_distance(self.map, cx, cy, yaw + a, cfg.far_m + 1.0, self.height)
+        ranges = [free_distance(self.map, cx, cy, yaw + a, cfg.far_m + 1.0, self.height, self._rects)
                   for a in self._fan]
         k = int(np.argmin(ranges))
         expected = ranges[k]
