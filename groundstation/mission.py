@@ -246,12 +246,11 @@ async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
     while True:
         now = loop.time()
         check_tasks(tasks)
-        pose, status, d = tm.pose_channel.value, tm.status_channel.value, distances.value
+        raw, status, d = tm.pose_channel.value, tm.status_channel.value, distances.value
+        pose = ctrl.map_pose(raw) if raw else None
         if d is not None and distances.version != checked:
             checked = distances.version
             sup.check_estimate(d.as_tuple(), d.source or source)
-        if pose:
-            pose = ctrl.map_pose(pose)
         left = ctrl.follower.update(pose.x, pose.y).left_total if pose else route.length
         link = tm.link_channel.value
         verdict = sup.check(Observed(
@@ -266,7 +265,7 @@ async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
             if holding:
                 progress(f"safety: {holding.split(' for ')[0]} cleared — going on")
                 holding = ""
-            cmd = ctrl.step(tm.pose_channel.value, d, now)
+            cmd = ctrl.step(raw, d, now)
             if cmd.arrived:
                 drone.set_hover(0.0, 0.0, 0.0)
                 return FlightReport(goal.id, False, 0.0, 0.0, pose, math.inf, path, route.length,

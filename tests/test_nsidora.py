@@ -167,7 +167,7 @@ def test_facing_box_flights_start_close_in_front_of_a_box():
 def _args(data, out, **kw):
     base = dict(data=[str(data)], out=str(out), discretization="nsid", head="ordinal",
                 model="nsidora", epochs=1, batch=8, lr=2e-3, seed=0, workers=0, bf16=False,
-                max_steps=0, resume=False, quiet=True)
+                max_steps=0, resume=False, quiet=True, init=None)
     base.update(kw)
     return SimpleNamespace(**base)
 

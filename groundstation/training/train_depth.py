@@ -96,7 +96,7 @@ def train(args) -> dict:
               "discretization": {"strategy": disc.strategy, "K": disc.K, "d_low": disc.d_low,
                                  "d_high": disc.d_high, "D0": disc.D0, "DK": disc.DK}}
     model = TwoStreamNet() if kind == "two-stream" else NSIDORNet(disc.K, args.head)
-    if getattr(args, "init", None):
+    if args.init:
         _init_from(model, args.init, config)
     model = model.to(memory_format=torch.channels_last)
     device = "cpu"  # autocast's device type; the model stays on the CPU here
@@ -218,7 +218,7 @@ def _init_from(model, path: str, config: dict) -> None:
 def _meta(args, record, history) -> dict:
     return {"command": " ".join([Path(sys.argv[0]).name] + sys.argv[1:]),
             "seed": args.seed, "data": [str(d) for d in args.data],
-            "init": getattr(args, "init", None),
+            "init": args.init,
             "date": datetime.date.today().isoformat(), "epochs": record["epoch"],
             "val": {k: v for k, v in record.items() if isinstance(v, (int, float))},
             "history": json.dumps(history)}
