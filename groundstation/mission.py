@@ -29,6 +29,7 @@ from .camera import FrameSource
 from .channels import Latest
 from .control.avoidance import Zones
 from .control.flight import Command, FlightConfig, FlightController
+from .control.closing import ClosingMemory
 from .control.relocalise import Relocaliser
 from .control.safety import (CONTINUE, DOWN, ESTOP, HOVER, LAND, RECONNECT, Observed,
                              SafetyConfig, Supervisor, Trip)
@@ -123,7 +124,8 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
 
     async def body(distances, tasks, sup, t_takeoff):
         return await _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
-                             progress, t_takeoff, limit_s, model.name)
+                             progress, t_takeoff, limit_s, model.name,
+                             config.closing and not getattr(model, "exact", False))
 
     async def landed(report: FlightReport, flight_s: float) -> FlightReport:
         report.flight_s = flight_s
@@ -233,10 +235,11 @@ def check_tasks(tasks) -> None:
 
 
 async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup, progress,
-                  t_takeoff, limit_s, source) -> FlightReport:
+                  t_takeoff, limit_s, source, closing) -> FlightReport:
     loop = asyncio.get_running_loop()
     ctrl = FlightController(route, zones, config,
-                            Relocaliser(m, m.cruise_height) if config.relocalise else None)
+                            Relocaliser(m, m.cruise_height) if config.relocalise else None,
+                            ClosingMemory(m, m.cruise_height) if closing else None)
     tm = drone.telemetry
     period = 1.0 / CONTROL_HZ
     next_tick = next_line = loop.time()

@@ -96,6 +96,9 @@ class WindowDistances:
     centre: float
     right: float
     source: str = ""  # what produced them: "oracle", "nsidora", ...
+    # (left, centre, right): a person detector's box overlaps the window. What is read
+    # there may walk away; see control/closing.py.
+    people: tuple[bool, bool, bool] = (False, False, False)
 
     def as_tuple(self) -> tuple[float, float, float]:
         return self.left, self.centre, self.right

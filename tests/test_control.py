@@ -1,5 +1,6 @@
 """Arbitration zones, route following and the flight controller, without a drone."""
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -47,6 +48,13 @@ def test_chosen_side_is_kept_until_safe_for_a_while():
 def test_a_close_side_pushes_the_drone_away_from_it(left, right, side):
     d = Arbiter().decide(seen(left, 3.0, right), 0.0)
     assert d.side == side and d.zone == DECISION
+
+
+def test_close_ahead_and_close_beside_it_backs_away_while_sliding_aside():
+    # A person walking up to the hovering drone fills the left and centre windows: sliding
+    # right alone lets them walk into it (mission 21 of `eval missions`, seed 0).
+    d = Arbiter().decide(seen(0.25, 0.25, 1.2), 0.0)
+    assert d.side == -1.0 and d.zone == DANGER and d.speed_scale < 0
 
 
 def test_a_close_side_does_not_push_the_drone_back_into_what_it_avoids():
@@ -228,3 +236,79 @@ def test_the_controller_flies_on_the_corrected_pose():
         cmd = ctrl.step(pose(5.5, 0.0, t=t), seen(3.0, 1.17, 3.0, t=t), t)
     assert ctrl.map_pose(pose(5.5, 0.0)).x == pytest.approx(5.8, abs=0.05)
     assert cmd.progress.left_total == pytest.approx(0.2, abs=0.05)  # 6 − 5.8, not 6 − 5.5
+
+
+def _approach(memory, readings, speed=0.4, dt=0.05, people=(False, False, False), x0=0.0,
+              y=0.0):
+    """Fly straight along +x at ``speed``, one frame a tick; returns what the memory hands
+    on for each reading (a function of the distance flown)."""
+    out = []
+    for k, read in enumerate(readings):
+        x = x0 + speed * dt * k
+        p = Pose(k * dt, x, y, 1.0, 0.0, speed, 0.0, 0)
+        d = WindowDistances(k * dt, 3.0, read(x), 3.0, "test", people)
+        out.append(memory(d, p).centre)
+    return out
+
+
+def test_the_closing_memory_catches_a_face_misread_all_the_way_in():
+    from groundstation.control.closing import ClosingMemory
+    # A box face at x = 2: read right from 1.4 m, then stuck at 0.8 m from 1.0 m in.
+    truth = lambda x: 2.0 - x  # noqa: E731
+    read = lambda x: truth(x) if truth(x) > 1.0 else 0.8  # noqa: E731
+    believed = _approach(ClosingMemory(), [read] * 90)  # 1.8 m flown
+    xs = [0.4 * 0.05 * k for k in range(90)]
+    late = [(b, truth(x)) for b, x in zip(believed, xs) if truth(x) < 0.6]
+    assert late and all(b <= t + 0.05 for b, t in late)  # the truth (a frame's lag), not 0.8
+    assert believed[-1] < 0.25
+
+
+def test_the_closing_memory_leaves_a_person_walking_ahead_alone():
+    from groundstation.control.closing import ClosingMemory
+    ahead = lambda x: 1.0  # noqa: E731 - walking away as fast as the drone closes in
+    flagged = _approach(ClosingMemory(), [ahead] * 60, people=(False, True, False))
+    assert flagged == pytest.approx([1.0] * 60)
+    # Unflagged (the detector missed them) it is believed to close in, and the drone slows.
+    assert _approach(ClosingMemory(), [ahead] * 60)[-1] < 0.2
+
+
+def test_the_closing_memory_forgets_on_a_turn_and_after_reading_further_while_still():
+    from groundstation.control.closing import ClosingMemory
+    mem = ClosingMemory()
+    _approach(mem, [lambda x: 1.0] * 40)  # remembered: something at x = 1.0 from the start
+    p = mem._last
+    # Stopped, reading 1.2 m for 1 s: it moved (or was misread); the window is free again.
+    for k in range(1, 30):
+        t = p.t + 0.05 * k
+        out = mem(WindowDistances(t, 3.0, 1.2, 3.0, "test"), replace(p, t=t, vx=0.0))
+    assert out.centre == pytest.approx(1.2)
+    _approach(mem, [lambda x: 1.0] * 20, x0=p.x)
+    turned = mem._last
+    out = mem(WindowDistances(turned.t + 0.05, 3.0, 2.5, 3.0, "test"),
+              replace(turned, t=turned.t + 0.05, yaw=30.0))
+    assert out.centre == pytest.approx(2.5)  # turned away: what was ahead is not ahead now
+
+
+def test_the_controller_stops_short_of_a_misread_face():
+    from groundstation.control.closing import ClosingMemory
+    m = _hall()
+    ctrl = FlightController(plan(m, "a", "b"), closing=ClosingMemory(m, 1.0))
+    zones = []
+    for k in range(100):  # a box face 2 m ahead, stuck at 0.8 m from 1 m in
+        x, t = 1.5 + 0.02 * k, 0.05 * k
+        true = 3.5 - x
+        cmd = ctrl.step(Pose(t, x, 0.0, 1.0, 0.0, 0.4, 0.0, 0),
+                        seen(3.0, true if true > 1.0 else 0.8, 3.0, t=t), t)
+        zones.append((true, cmd.decision.zone))
+    assert all(z == DANGER for true, z in zones if true < 0.4)
+
+
+def test_the_closing_memory_leaves_the_map_walls_to_the_map():
+    from groundstation.control.closing import ClosingMemory
+    m = _hall()  # side walls at y = ±1
+    # Flying 0.45 m from the side wall, the window's edge ray meets it 0.45 / sin 22.5° =
+    # 1.18 m away however far the drone flies: the map explains the reading; handed on as is.
+    believed = _approach(ClosingMemory(m, 1.0), [lambda x: 1.18] * 40, y=0.55)
+    assert believed == pytest.approx([1.18] * 40)
+    # Down the middle, the same reading is nothing the map shows: remembered.
+    assert _approach(ClosingMemory(m, 1.0), [lambda x: 1.18] * 40)[-1] < 0.6

@@ -163,3 +163,4 @@ def test_people_found_bring_the_windows_they_cover_nearer():
     d = model(Frame(7.5, np.zeros((h, w, 3), np.uint8), 0, "test"))
     assert (d.t, d.source, model.name) == (7.5, "net", "net+one")
     assert d.as_tuple() == pytest.approx((2.5, 2.5, f * 0.5 / 50))  # 1.28 m, right window
+    assert d.people == (False, False, True)  # and says where the person is (control/closing.py)

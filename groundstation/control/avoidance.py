@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from ..types import WindowDistances
 
 SAFE, DECISION, DANGER, BLIND = "safe", "decision", "danger", "blind"
+BACK_OFF = -0.3  # of cruise speed, when something is closer ahead than ``Zones.back_off``
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,8 @@ class Arbiter:
             # it holds where it is, slowly, rather than trade one for the other.
             side = 1.0 if left > right else -1.0  # toward the side with more room
             scale = min(1.0, max(0.0, (centre - z.danger) / (z.safe - z.danger)))
+            if centre < z.back_off:  # and close ahead too: back away while sliding aside
+                scale = BACK_OFF
             if self.side not in (0.0, side):
                 side, scale = 0.0, min(scale, z.creep)
             return Decision(DANGER if centre < z.danger else DECISION, scale, side, 1.0)
@@ -75,7 +78,7 @@ class Arbiter:
         if self.side == 0.0:
             self.side = 1.0 if left >= right else -1.0
         if centre < z.danger:
-            scale = -0.3 if centre < z.back_off else 0.0
+            scale = BACK_OFF if centre < z.back_off else 0.0
             return Decision(DANGER, scale, self.side, 1.0)
         scale = (centre - z.danger) / (z.safe - z.danger)
         # A floor on the speed: the danger zone stops the drone anyway, and crawling at a few

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from ..planner import Route
 from ..types import Pose, WindowDistances
 from .avoidance import BLIND, DANGER, SAFE, Arbiter, Decision, Zones
+from .closing import ClosingMemory
 from .relocalise import Relocaliser
 from .route import Progress, RouteFollower, wrap
 
@@ -49,6 +50,7 @@ class FlightConfig:
     goal_fade_m: float = 1.2  # offset and bias fade to zero over the last metres
     arrive_m: float = 0.15  # goal reached this close along the last leg
     relocalise: bool = False  # fix the estimate on the map's walls (relocalise.py): no gain yet
+    closing: bool = False  # check a learned model's readings against the approach (closing.py): no gain yet
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,12 +66,15 @@ class Command:
 
 class FlightController:
     """``relocaliser``: corrects the drone's position estimate on the map's walls (see
-    ``relocalise``); every pose the controller uses is the corrected one (``map_pose``)."""
+    ``relocalise``); every pose the controller uses is the corrected one (``map_pose``).
+    ``closing``: what the arbiter is given instead of the readings themselves (see
+    ``closing``): None for exact ones."""
 
     def __init__(self, route: Route, zones: Zones = Zones(), config: FlightConfig = FlightConfig(),
-                 relocaliser: Relocaliser | None = None):
+                 relocaliser: Relocaliser | None = None, closing: ClosingMemory | None = None):
         self.follower = RouteFollower(route)
         self.relocaliser = relocaliser
+        self.closing = closing
         self.arbiter = Arbiter(zones)
         self.cfg = config
         self.offset = 0.0
@@ -87,6 +92,8 @@ class FlightController:
         if self.relocaliser:
             self.relocaliser.update(pose, distances)
         pose = self.map_pose(pose)
+        if self.closing:
+            distances = self.closing(distances, pose)
         dt = 0.0 if self._t is None else min(max(now - self._t, 0.0), 0.2)
         self._t = now
         prog = self.follower.update(pose.x, pose.y)

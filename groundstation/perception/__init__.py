@@ -14,9 +14,11 @@ from ..types import Frame, WindowDistances
 
 class ObstacleModel(abc.ABC):
     """Frame → WindowDistances. ``name`` is shown in progress lines; ``threaded`` models run
-    on the inference thread, the others inline (too cheap to hand over)."""
+    on the inference thread, the others inline (too cheap to hand over); ``exact`` ones (the
+    simulator's truth) need no second-guessing by the controller (control/closing.py)."""
     name = "model"
     threaded = True
+    exact = False
 
     @abc.abstractmethod
     def __call__(self, frame: Frame) -> WindowDistances:
@@ -28,6 +30,7 @@ class OracleDistances(ObstacleModel):
     dry runs before a trained model exists; a real drone never flies on it."""
     name = "oracle"
     threaded = False
+    exact = True
 
     def __call__(self, frame: Frame) -> WindowDistances:
         if frame.truth is None:

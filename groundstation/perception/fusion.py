@@ -32,24 +32,29 @@ def person_range(box, focal_px: float, image_height: int) -> float:
     return focal_px * PERSON_WIDTH_M / max(x1 - x0, 1.0)
 
 
+def person_windows(box, width: int) -> tuple[bool, bool, bool]:
+    """Which windows (left, centre, right) a person's box counts in. A person across the
+    middle counts in the side window of the half their box's centre is in (and in the other
+    only if the box reaches its outer half): the arbiter turns away from the nearer side, so
+    the drone passes a person on the side they are not on — the side they step away from it
+    to."""
+    (l0, l1), (c0, c1), (r0, r1) = ((a * width, b * width) for a, b in SPANS)
+    x0, _, x1, _ = box
+    mid, half = (x0 + x1) / 2, width / 2
+    return (x0 < (l0 + l1) / 2 or (x0 < l1 and mid < half),
+            x0 < c1 and x1 > c0,
+            x1 > (r0 + r1) / 2 or (x1 > r0 and mid >= half))
+
+
 def nearer_with_people(d: tuple[float, float, float], boxes, width: int, height: int,
                        hfov_deg: float) -> tuple[float, float, float]:
     """``d`` (left, centre, right) with each window no farther than the nearest person
-    whose box overlaps it. A person across the middle counts in the side window of the half
-    their box's centre is in (and in the other only if the box reaches its outer half): the
-    arbiter turns away from the nearer side, so the drone passes a person on the side they
-    are not on — the side they step away from it to."""
+    whose box counts in it (:func:`person_windows`)."""
     focal = (width / 2) / math.tan(math.radians(hfov_deg) / 2)
-    (l0, l1), (c0, c1), (r0, r1) = ((a * width, b * width) for a, b in SPANS)
     out = list(d)
     for box in boxes:
-        x0, _, x1, _ = box
         r = person_range(box, focal, height)
-        mid, half = (x0 + x1) / 2, width / 2
-        hits = (x0 < (l0 + l1) / 2 or (x0 < l1 and mid < half),
-                x0 < c1 and x1 > c0,
-                x1 > (r0 + r1) / 2 or (x1 > r0 and mid >= half))
-        out = [min(v, r) if hit else v for v, hit in zip(out, hits)]
+        out = [min(v, r) if hit else v for v, hit in zip(out, person_windows(box, width))]
     return out[0], out[1], out[2]
 
 
@@ -68,7 +73,9 @@ class WithPeople(ObstacleModel):
         h, w = frame.image.shape[:2]
         boxes = [det.box for det in self.detector(frame.image)]
         left, centre, right = nearer_with_people(d.as_tuple(), boxes, w, h, self.hfov_deg)
-        return WindowDistances(d.t, left, centre, right, d.source)
+        hits = [person_windows(box, w) for box in boxes]
+        people = tuple(any(hit[k] for hit in hits) for k in range(3))
+        return WindowDistances(d.t, left, centre, right, d.source, people)
 
 
 def with_people(model: ObstacleModel | None, detector: str, hfov_deg: float = 90.0):

@@ -18,7 +18,7 @@ from __future__ import annotations
 import asyncio
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ..errors import UsageError
 from ..types import WindowDistances
@@ -71,12 +71,13 @@ class NanModel:
     def __init__(self, model):
         self.model = model
         self.name = model.name
-        self.threaded = model.threaded
+        self.threaded, self.exact = model.threaded, getattr(model, "exact", False)
         self.broken = False
 
     def __call__(self, frame) -> WindowDistances:
         d = self.model(frame)
-        return WindowDistances(d.t, math.nan, math.nan, math.nan, d.source) if self.broken else d
+        return replace(d, left=math.nan, centre=math.nan, right=math.nan) \
+            if self.broken else d
 
 
 class Injector:

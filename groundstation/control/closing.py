@@ -1,0 +1,125 @@
+"""What is ahead does not get further away by flying toward it.
+
+NSIDORA reads some surfaces wrongly and steadily: a box face that fills the frame shows no
+floor line, only texture, and reads 0.6–1.0 m from 1.3 m away down to a few centimetres, so
+the drone creeps into it. One frame cannot tell 0.4 m from 0.8 m there; the readings from
+further off, where the floor line was in view, and the drone's own motion since can. The
+centre window keeps where along the camera's axis the nearest thing it has read lies
+(distance flown + reading, from the median of the last three readings, so one stray frame
+does not count), and the centre distance handed on to the arbiter is the smaller of the new
+reading and that place minus what has been flown since.
+
+Only what the map does not explain is remembered: a reading as far as the map's own walls
+along the window (within the drift of the estimate) may be a wall the drone flies beside,
+which stays as far away however far it flies. The side windows are left alone for the same
+reason (they look at the corridor's side walls). The memory holds for one line of flight: it
+is forgotten when the drone has moved aside or turned; when the drone has not closed in for
+``forget_s`` while reading further away (it moved, or the memory was wrong and the drone
+tries again, slowly); and while a person is seen in the window. A person walking ahead in a
+corridor does stay ahead: remembered, they would stop the drone behind them (the ninth
+session's attempt without this timed out behind walkers).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..maps import CorridorMap, free_distance, free_rectangles
+from ..types import Pose, WindowDistances
+
+
+@dataclass(frozen=True)
+class ClosingConfig:
+    near_m: float = 1.5  # readings nearer than this are remembered (further ones are coarse)
+    mapped_m: float = 0.4  # a reading within this of the map's walls is left to the map
+    aside_m: float = 0.3  # moved this far across the line of flight: forget
+    turn_deg: float = 10.0  # turned this far from it: forget
+    forget_s: float = 1.0  # not closing in for this long, reading further away: forget
+    still_m_s: float = 0.05  # m/s along the axis counted as not closing in
+    margin_m: float = 0.15  # how much further a reading must be to count as "further away"
+    person_s: float = 1.0  # the window is left alone this long after a person was seen in it
+    hfov_deg: float = 90.0  # the camera's; the centre window is the middle half of the columns
+    forward_m: float = 0.03  # camera ahead of the drone's centre
+
+
+class ClosingMemory:
+    """Call with each control tick's distances and pose; returns the distances to act on.
+    ``m``: the map whose walls need no remembering (None: remember whatever is near)."""
+
+    def __init__(self, m: CorridorMap | None = None, height: float = 0.0,
+                 config: ClosingConfig = ClosingConfig()):
+        self.cfg, self.map, self.height = config, m, height
+        self._rects = free_rectangles(m) if m is not None else None
+        half = math.atan(0.5 * math.tan(math.radians(config.hfov_deg) / 2))
+        self._fan = np.linspace(-half, half, 9)  # the centre window's columns, every 8th
+        self._recent: deque[float] = deque(maxlen=3)
+        self._person_t = -math.inf
+        self._seen_t: float | None = None
+        self._last: Pose | None = None
+        self._restart(None)
+
+    def _restart(self, pose: Pose | None) -> None:
+        self._recent.clear()  # read from elsewhere
+        self.axis = math.radians(pose.yaw) if pose else 0.0
+        self.flown = 0.0  # m along the axis since the line began
+        self.aside = 0.0  # m across it
+        self.ahead = math.inf  # m along the axis from the line's start
+        self._further_since: float | None = None
+
+    def _moved(self, pose: Pose) -> None:
+        if self._last is None:
+            self._restart(pose)
+        else:
+            dx, dy = pose.x - self._last.x, pose.y - self._last.y
+            ux, uy = math.cos(self.axis), math.sin(self.axis)
+            self.flown += dx * ux + dy * uy
+            self.aside += -dx * uy + dy * ux
+            turned = abs(math.degrees((math.radians(pose.yaw) - self.axis + math.pi)
+                                      % (2 * math.pi) - math.pi))
+            if abs(self.aside) > self.cfg.aside_m or turned > self.cfg.turn_deg:
+                self._restart(pose)
+        self._last = pose
+
+    def mapped(self, pose: Pose) -> float:
+        """Metres to the map's nearest wall in the centre window from ``pose``."""
+        if self.map is None:
+            return math.inf
+        yaw = math.radians(pose.yaw)
+        cx = pose.x + self.cfg.forward_m * math.cos(yaw)
+        cy = pose.y + self.cfg.forward_m * math.sin(yaw)
+        return min(free_distance(self.map, cx, cy, yaw + a, self.cfg.near_m + self.cfg.mapped_m,
+                                 self.height, self._rects) for a in self._fan)
+
+    def _read(self, d: WindowDistances, pose: Pose) -> None:
+        cfg = self.cfg
+        if d.people[1]:
+            self._person_t = d.t
+        if d.t - self._person_t < cfg.person_s:
+            self.ahead, self._further_since = math.inf, None
+            self._recent.clear()
+            return
+        self._recent.append(d.centre)
+        med = float(np.median(self._recent))
+        closing = pose.vx * math.cos(self.axis) + pose.vy * math.sin(self.axis) >= cfg.still_m_s
+        # Only closing in tells a reading wrong; and only a thing the map does not show.
+        if med < cfg.near_m and closing and med < self.mapped(pose) - cfg.mapped_m:
+            self.ahead = min(self.ahead, self.flown + med)
+        if not closing and med > self.ahead - self.flown + cfg.margin_m:
+            if self._further_since is None:
+                self._further_since = d.t
+            if d.t - self._further_since >= cfg.forget_s:
+                self.ahead, self._further_since = math.inf, None
+        else:
+            self._further_since = None
+
+    def __call__(self, d: WindowDistances | None, pose: Pose) -> WindowDistances | None:
+        self._moved(pose)
+        if d is None:
+            return None
+        if d.t != self._seen_t:  # a new frame's reading (ticks outnumber frames)
+            self._seen_t = d.t
+            self._read(d, pose)
+        return replace(d, centre=min(d.centre, max(0.0, self.ahead - self.flown)))
