@@ -27,8 +27,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..maps import CorridorMap, free_distance, free_rectangles
+from ..maps import CorridorMap
 from ..types import Pose, WindowDistances
+from .relocalise import CentreWindow
 
 
 @dataclass(frozen=True)
@@ -51,10 +52,9 @@ class ClosingMemory:
 
     def __init__(self, m: CorridorMap | None = None, height: float = 0.0,
                  config: ClosingConfig = ClosingConfig()):
-        self.cfg, self.map, self.height = config, m, height
-        self._rects = free_rectangles(m) if m is not None else None
-        half = math.atan(0.5 * math.tan(math.radians(config.hfov_deg) / 2))
-        self._fan = np.linspace(-half, half, 9)  # the centre window's columns, every 8th
+        self.cfg = config
+        self._window = CentreWindow(m, height, config.hfov_deg, config.forward_m) \
+            if m is not None else None
         self._recent: deque[float] = deque(maxlen=3)
         self._person_t = -math.inf
         self._seen_t: float | None = None
@@ -85,13 +85,10 @@ class ClosingMemory:
 
     def mapped(self, pose: Pose) -> float:
         """Metres to the map's nearest wall in the centre window from ``pose``."""
-        if self.map is None:
+        if self._window is None:
             return math.inf
-        yaw = math.radians(pose.yaw)
-        cx = pose.x + self.cfg.forward_m * math.cos(yaw)
-        cy = pose.y + self.cfg.forward_m * math.sin(yaw)
-        return min(free_distance(self.map, cx, cy, yaw + a, self.cfg.near_m + self.cfg.mapped_m,
-                                 self.height, self._rects) for a in self._fan)
+        return min(self._window.ranges(pose.x, pose.y, math.radians(pose.yaw),
+                                       self.cfg.near_m + self.cfg.mapped_m))
 
     def _read(self, d: WindowDistances, pose: Pose) -> None:
         cfg = self.cfg

@@ -38,21 +38,37 @@ class RelocaliseConfig:
     max_turn_deg_s: float = 60.0  # deg/s, likewise
 
 
+class CentreWindow:
+    """The map's walls as the centre window sees them: 9 horizontal rays across its columns
+    (every 8th), cast from the camera, ``forward_m`` ahead of the drone's centre."""
+
+    def __init__(self, m: CorridorMap, height: float, hfov_deg: float = 90.0,
+                 forward_m: float = 0.03):
+        self.map, self.height, self.forward_m = m, height, forward_m
+        self.rects = free_rectangles(m)
+        half = math.atan(0.5 * math.tan(math.radians(hfov_deg) / 2))  # the middle half
+        self.fan = np.linspace(-half, half, 9)
+
+    def ranges(self, x: float, y: float, yaw: float, reach: float) -> list[float]:
+        """Metres along each ray from the drone at (x, y) facing ``yaw`` (rad, map frame)."""
+        cx, cy = x + self.forward_m * math.cos(yaw), y + self.forward_m * math.sin(yaw)
+        return [free_distance(self.map, cx, cy, yaw + a, reach, self.height, self.rects)
+                for a in self.fan]
+
+
 class Relocaliser:
     """``correct(pose)`` gives the pose in the map frame; ``update(pose, distances)`` takes a
     new NSIDORA reading into the correction. Both take the drone's own estimate."""
 
     def __init__(self, m: CorridorMap, height: float,
                  config: RelocaliseConfig = RelocaliseConfig()):
-        self.map, self.height, self.cfg = m, height, config
-        self._rects = free_rectangles(m)
+        self.cfg = config
+        self._window = CentreWindow(m, height, config.hfov_deg, config.forward_m)
         self.offset = np.zeros(2)  # added to the estimate
         self.P = np.eye(2) * config.start_std_m ** 2
         self.fixes = 0  # readings taken in
         self._last: Pose | None = None
         self._seen_t: float | None = None
-        half = math.atan(0.5 * math.tan(math.radians(config.hfov_deg) / 2))
-        self._fan = np.linspace(-half, half, 9)  # the centre window's columns, every 8th
 
     def correct(self, pose: Pose) -> Pose:
         return replace(pose, x=pose.x + float(self.offset[0]), y=pose.y + float(self.offset[1]))
@@ -77,17 +93,16 @@ class Relocaliser:
         lag = min(max(pose.t - d.t, 0.0), 0.2)  # the frame is older: where it was taken
         px, py = p.x - pose.vx * lag, p.y - pose.vy * lag
         yaw = math.radians(p.yaw)
-        cx, cy = px + cfg.forward_m * math.cos(yaw), py + cfg.forward_m * math.sin(yaw)
-        ranges = [free_distance(self.map, cx, cy, yaw + a, cfg.far_m + 1.0, self.height, self._rects)
-                  for a in self._fan]
+        ranges = self._window.ranges(px, py, yaw, cfg.far_m + 1.0)
+        fan = self._window.fan
         k = int(np.argmin(ranges))
         expected = ranges[k]
         # Only a wall that faces the camera: one seen at the window's edge (a corridor's side
         # wall, grazed) moves with every degree of yaw, and NSIDORA reads it worst.
-        facing = abs(self._fan[k]) <= math.radians(cfg.facing_deg)
+        facing = abs(fan[k]) <= math.radians(cfg.facing_deg)
         if not (cfg.near_m <= expected <= cfg.far_m and facing):
             return False
-        u = np.array([math.cos(yaw + self._fan[k]), math.sin(yaw + self._fan[k])])
+        u = np.array([math.cos(yaw + fan[k]), math.sin(yaw + fan[k])])
         # The reading is the true range; the map's from the estimate is short by the error
         # along the ray: innovation = e·u, where the estimate is the truth plus e.
         innovation = d.centre - expected

@@ -50,12 +50,19 @@ def nearer_with_people(d: tuple[float, float, float], boxes, width: int, height:
                        hfov_deg: float) -> tuple[float, float, float]:
     """``d`` (left, centre, right) with each window no farther than the nearest person
     whose box counts in it (:func:`person_windows`)."""
+    return fuse_people(d, boxes, width, height, hfov_deg)[0]
+
+
+def fuse_people(d: tuple[float, float, float], boxes, width: int, height: int, hfov_deg: float):
+    """(:func:`nearer_with_people`, which windows hold a person)."""
     focal = (width / 2) / math.tan(math.radians(hfov_deg) / 2)
-    out = list(d)
+    out, people = list(d), [False] * 3
     for box in boxes:
         r = person_range(box, focal, height)
-        out = [min(v, r) if hit else v for v, hit in zip(out, person_windows(box, width))]
-    return out[0], out[1], out[2]
+        hits = person_windows(box, width)
+        out = [min(v, r) if hit else v for v, hit in zip(out, hits)]
+        people = [p or hit for p, hit in zip(people, hits)]
+    return (out[0], out[1], out[2]), (people[0], people[1], people[2])
 
 
 class WithPeople(ObstacleModel):
@@ -72,9 +79,7 @@ class WithPeople(ObstacleModel):
         d = self.model(frame)
         h, w = frame.image.shape[:2]
         boxes = [det.box for det in self.detector(frame.image)]
-        left, centre, right = nearer_with_people(d.as_tuple(), boxes, w, h, self.hfov_deg)
-        hits = [person_windows(box, w) for box in boxes]
-        people = tuple(any(hit[k] for hit in hits) for k in range(3))
+        (left, centre, right), people = fuse_people(d.as_tuple(), boxes, w, h, self.hfov_deg)
         return WindowDistances(d.t, left, centre, right, d.source, people)
 
 
