@@ -30,6 +30,7 @@ import numpy as np
 from ..maps import CorridorMap
 from ..types import Pose, WindowDistances
 from .relocalise import CentreWindow
+from .route import wrap
 
 
 @dataclass(frozen=True)
@@ -77,8 +78,7 @@ class ClosingMemory:
             ux, uy = math.cos(self.axis), math.sin(self.axis)
             self.flown += dx * ux + dy * uy
             self.aside += -dx * uy + dy * ux
-            turned = abs(math.degrees((math.radians(pose.yaw) - self.axis + math.pi)
-                                      % (2 * math.pi) - math.pi))
+            turned = abs(math.degrees(wrap(math.radians(pose.yaw) - self.axis)))
             if abs(self.aside) > self.cfg.aside_m or turned > self.cfg.turn_deg:
                 self._restart(pose)
         self._last = pose

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..maps import CorridorMap, free_distance, free_rectangles
 from ..types import Pose, WindowDistances
+from .route import wrap
 
 
 @dataclass(frozen=True)
@@ -81,7 +82,8 @@ class Relocaliser:
             flown = math.dist((pose.x, pose.y), (self._last.x, self._last.y))
             self.P += np.eye(2) * cfg.drift_per_m * flown
             dt = pose.t - self._last.t
-            turning = dt > 0 and abs(_wrap_deg(pose.yaw - self._last.yaw)) / dt > cfg.max_turn_deg_s
+            turned = math.degrees(wrap(math.radians(pose.yaw - self._last.yaw)))
+            turning = dt > 0 and abs(turned) / dt > cfg.max_turn_deg_s
         else:
             turning = False
         self._last = pose
@@ -114,7 +116,3 @@ class Relocaliser:
         self.P -= np.outer(gain, u @ self.P)
         self.fixes += 1
         return True
-
-
-def _wrap_deg(a: float) -> float:
-    return (a + 180.0) % 360.0 - 180.0
