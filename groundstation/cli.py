@@ -119,6 +119,9 @@ def cmd_sim_serve(args) -> int:
 
 # ---------------------------------------------------------------------- route
 DEFAULT_MAP = "maps/lab.yaml"
+NO_CLOSING_HELP = ("trust each frame's obstacle reading as it is: no closing memory (by default "
+                   "a reading that does not get nearer as the drone flies toward it is "
+                   "checked against the earlier ones; docs/flight.md)")
 
 
 def cmd_route(args) -> int:
@@ -249,7 +252,7 @@ def _fly_real(args, m, route, goal, model) -> int:
 
 def _flight_config(args):
     from .control.flight import FlightConfig
-    return FlightConfig(cruise=args.speed)
+    return FlightConfig(cruise=args.speed, closing=not args.no_closing)
 
 
 def _fly_dry_run(args, m, route, goal, model) -> int:
@@ -590,7 +593,8 @@ def cmd_eval_missions(args) -> int:
           f"{args.seed}), perception: {Path(perception).name}{people}, {args.jobs} "
           f"process(es)", flush=True)
     result = evaluate(args.maps, args.n, args.seed, perception, args.jobs, args.out,
-                      progress=lambda line: print(line, flush=True), detector=args.detector)
+                      progress=lambda line: print(line, flush=True), detector=args.detector,
+                      closing=not args.no_closing)
     causes = ", ".join(f"{k} {v}" for k, v in result["failures"].items()) or "none"
     print(f"success {result['successes']}/{result['missions']} "
           f"({100 * result['success_rate']:.0f} %), collisions {result['collisions']}, "
@@ -816,6 +820,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="people seen in the obstacle distances: people (the shipped "
                           "models/people.pt, the default), hog, a checkpoint .pt or ONNX "
                           "file, or none (the obstacle network alone)")
+    fly.add_argument("--no-closing", action="store_true", help=NO_CLOSING_HELP)
     fly.add_argument("--seed", type=int, default=0,
                      help="dry runs: textures, lights, people, sensor noise (default 0)")
     fly.add_argument("--speed", type=_number(0.1, 1.5), default=0.6,
@@ -1088,6 +1093,7 @@ def build_parser() -> argparse.ArgumentParser:
     emissions.add_argument("--detector", default="people", metavar="DETECTOR",
                            help="people seen in the obstacle distances, as `fly --detector`: "
                                 "people (default), hog, FILE, or none")
+    emissions.add_argument("--no-closing", action="store_true", help=NO_CLOSING_HELP)
     emissions.add_argument("--jobs", type=_positive_int, default=2,
                            help="missions flown at once, one process each (default 2)")
     emissions.add_argument("--out", metavar="DIR",

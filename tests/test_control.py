@@ -44,6 +44,19 @@ def test_chosen_side_is_kept_until_safe_for_a_while():
     assert arb.decide(seen(1.2, 1.0, 2.0, 2.2), 2.2).side == -1.0  # forgotten: chooses afresh
 
 
+def test_a_chosen_side_that_reads_the_nearer_is_switched():
+    # Coming round a corner into a branch with a box at its left side: the left window read
+    # further in the turn, and the drone went left into the box (mission 88, seed 0).
+    arb = Arbiter()
+    assert arb.decide(seen(1.6, 1.0, 1.3, 0.0), 0.0).side == 1.0
+    assert arb.decide(seen(0.6, 1.0, 1.3, 0.1), 0.1).side == 1.0  # one frame: kept
+    assert arb.decide(seen(1.6, 1.0, 1.3, 0.2), 0.2).side == 1.0
+    sides = [arb.decide(seen(0.6, 1.0, 1.3, t), t).side for t in (0.3, 0.4, 0.5, 0.6, 0.7)]
+    assert sides[0] == 1.0 and sides[-1] == -1.0
+    # Switched, it is not switched back by the same readings.
+    assert arb.decide(seen(0.6, 1.0, 1.3, 2.0), 2.0).side == -1.0
+
+
 @pytest.mark.parametrize("left,right,side", [(0.25, 1.4, -1.0), (1.4, 0.25, 1.0)])
 def test_a_close_side_pushes_the_drone_away_from_it(left, right, side):
     d = Arbiter().decide(seen(left, 3.0, right), 0.0)
@@ -263,6 +276,33 @@ def test_the_closing_memory_catches_a_face_misread_all_the_way_in():
     assert believed[-1] < 0.25
 
 
+def test_the_closing_memory_does_not_keep_scattered_stray_readings():
+    from groundstation.control.closing import ClosingMemory
+    # A face at x = 3, read right, but for pairs of stray 0.3 m frames (they pass the median
+    # of three) at three places along the way: no four places agree, nothing is kept.
+    strays = {10, 11, 30, 31, 50, 51}
+    reads = [(lambda x, k=k: 0.3 if k in strays else 3.0 - x) for k in range(70)]
+    believed = _approach(ClosingMemory(), reads)
+    xs = [0.4 * 0.05 * k for k in range(70)]
+    after = [(b, 3.0 - x) for k, (b, x) in enumerate(zip(believed, xs)) if k > 52]
+    assert all(b == pytest.approx(t) for b, t in after)
+
+
+def test_the_closing_memory_is_kept_through_a_person_flagged_on_the_face():
+    from groundstation.control.closing import ClosingMemory
+    # The first test's face, stuck at 0.8 m from 1 m in, and the detector taking the face
+    # for a person on and off from 0.8 m in: what was recorded before still holds.
+    truth = lambda x: 2.0 - x  # noqa: E731
+    read = lambda x: truth(x) if truth(x) > 1.0 else 0.8  # noqa: E731
+    flagged = [(False, k >= 60 and k % 5 < 2, False) for k in range(90)]
+    mem, believed, xs = ClosingMemory(), [], [0.4 * 0.05 * k for k in range(90)]
+    for k, x in enumerate(xs):
+        d = WindowDistances(k * 0.05, 3.0, read(x), 3.0, "test", flagged[k])
+        believed.append(mem(d, Pose(k * 0.05, x, 0.0, 1.0, 0.0, 0.4, 0.0, 0)).centre)
+    late = [(b, truth(x)) for b, x in zip(believed, xs) if truth(x) < 0.6]
+    assert late and all(b <= t + 0.05 for b, t in late)
+
+
 def test_the_closing_memory_leaves_a_person_walking_ahead_alone():
     from groundstation.control.closing import ClosingMemory
     ahead = lambda x: 1.0  # noqa: E731 - walking away as fast as the drone closes in
@@ -272,7 +312,10 @@ def test_the_closing_memory_leaves_a_person_walking_ahead_alone():
     assert _approach(ClosingMemory(), [ahead] * 60)[-1] < 0.2
 
 
-def test_the_closing_memory_forgets_on_a_turn_and_after_reading_further_while_still():
+# Flagged while still: a walker waiting for the drone that hovers before them (the memory
+# kept through the flags held the drone there until its time ran out, mission 5, seed 0).
+@pytest.mark.parametrize("people", [(False, False, False), (False, True, False)])
+def test_the_closing_memory_forgets_on_a_turn_and_after_reading_further_while_still(people):
     from groundstation.control.closing import ClosingMemory
     mem = ClosingMemory()
     _approach(mem, [lambda x: 1.0] * 40)  # remembered: something at x = 1.0 from the start
@@ -280,7 +323,7 @@ def test_the_closing_memory_forgets_on_a_turn_and_after_reading_further_while_st
     # Stopped, reading 1.2 m for 1 s: it moved (or was misread); the window is free again.
     for k in range(1, 30):
         t = p.t + 0.05 * k
-        out = mem(WindowDistances(t, 3.0, 1.2, 3.0, "test"), replace(p, t=t, vx=0.0))
+        out = mem(WindowDistances(t, 3.0, 1.2, 3.0, "test", people), replace(p, t=t, vx=0.0))
     assert out.centre == pytest.approx(1.2)
     _approach(mem, [lambda x: 1.0] * 20, x0=p.x)
     turned = mem._last

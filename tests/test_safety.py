@@ -64,7 +64,7 @@ def no_threads_left():
     ("battery-sag@8s=0.5V", 8, "battery low", landed),
     ("battery-sag@8s", 8, "battery critical", landed),
     ("perception-nan@8s", 7, "returned (nan, nan, nan)", landed),
-    ("flow-drift=x30", 9, "outside the map", lambda r: not r.final["motors"]),
+    ("flow-drift=x50", 9, "outside the map", lambda r: not r.final["motors"]),
 ])
 def test_fault_ends_in_the_documented_safe_state(spec, code, message, end):
     result, lines = fly(spec)

@@ -10,7 +10,11 @@ papers the NSIDORA work builds on do it: three zones on the centre distance.
 
 The side is chosen once when the drone leaves the safe zone and kept until it has been safe
 for ``commit_s``: a person or box that slides from the centre window into a side window
-would otherwise flip the choice and pull the drone back into it.
+would otherwise flip the choice and pull the drone back into it. That slide is always to
+the side *not* chosen (the drone moves and turns away from the thing). So when the chosen
+side's own window reads nearer than the other by ``switch_m`` for ``switch_s``, the choice
+was wrong (made in a turn, or on a misread frame) and the side is switched: a box beside a
+corridor's mouth, chosen toward as the drone came round the corner, was flown into that way.
 """
 from __future__ import annotations
 
@@ -36,6 +40,8 @@ class Zones:
     back_off: float = 0.35  # m, centre distance below which it backs away slowly
     creep: float = 0.25  # least fraction of cruise speed in the decision zone
     commit_s: float = 1.0  # s of safe flight before the chosen side is forgotten
+    switch_m: float = 0.4  # m the chosen side must read nearer than the other ...
+    switch_s: float = 0.3  # ... for this long before the side is switched
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,6 +57,8 @@ class Arbiter:
         self.zones = zones
         self.side = 0.0
         self._safe_since: float | None = None
+        self._wrong_since: float | None = None  # the chosen side reading the nearer since
+        self._checked = 0.0  # the side _check_side last saw
 
     def decide(self, d: WindowDistances | None, now: float, max_age: float = 0.5) -> Decision:
         z = self.zones
@@ -69,6 +77,7 @@ class Arbiter:
                 side, scale = 0.0, min(scale, z.creep)
             return Decision(DANGER if centre < z.danger else DECISION, scale, side, 1.0)
         if centre >= z.safe:
+            self._wrong_since = None
             if self._safe_since is None:
                 self._safe_since = now
             if now - self._safe_since >= z.commit_s:
@@ -77,6 +86,7 @@ class Arbiter:
         self._safe_since = None
         if self.side == 0.0:
             self.side = 1.0 if left >= right else -1.0
+        self._check_side(left, right, now)
         if centre < z.danger:
             scale = BACK_OFF if centre < z.back_off else 0.0
             return Decision(DANGER, scale, self.side, 1.0)
@@ -84,3 +94,17 @@ class Arbiter:
         # A floor on the speed: the danger zone stops the drone anyway, and crawling at a few
         # cm/s past a corner at the edge of the centre window gains nothing.
         return Decision(DECISION, max(scale, z.creep), self.side, 1.0 - scale)
+
+    def _check_side(self, left: float, right: float, now: float) -> None:
+        """Switch a chosen side whose own window reads nearer than the other's (see above)."""
+        chosen, other = (left, right) if self.side > 0 else (right, left)
+        if self.side != self._checked:  # chosen afresh, or flipped by the controller
+            self._checked, self._wrong_since = self.side, None
+        if chosen < other - self.zones.switch_m:
+            if self._wrong_since is None:
+                self._wrong_since = now
+            if now - self._wrong_since >= self.zones.switch_s:
+                self.side, self._wrong_since = -self.side, None
+                self._checked = self.side
+        else:
+            self._wrong_since = None

@@ -4,20 +4,28 @@ NSIDORA reads some surfaces wrongly and steadily: a box face that fills the fram
 floor line, only texture, and reads 0.6–1.0 m from 1.3 m away down to a few centimetres, so
 the drone creeps into it. One frame cannot tell 0.4 m from 0.8 m there; the readings from
 further off, where the floor line was in view, and the drone's own motion since can. The
-centre window keeps where along the camera's axis the nearest thing it has read lies
-(distance flown + reading, from the median of the last three readings, so one stray frame
-does not count), and the centre distance handed on to the arbiter is the smaller of the new
-reading and that place minus what has been flown since.
+centre window records where along the camera's axis each reading puts the thing ahead
+(distance flown + the median of the last three readings), and the centre distance handed on
+to the arbiter is the smaller of the new reading and the nearest *supported* place minus what
+has been flown since. A place is supported when ``support`` recorded places lie within
+``tol_m`` of each other: a face read steadily, or misread steadily as the drone closes in (the
+places then creep along with it, a centimetre a frame, and the first of them stay), is
+supported at once; NSIDORA's stray near readings, scattered from frame to frame, are not
+(the tenth session's nearest-of-all kept them: facing a wall 1.5 m off read 0.25–1.45 m, the
+drone dithered until its time ran out).
 
 Only what the map does not explain is remembered: a reading as far as the map's own walls
 along the window (within the drift of the estimate) may be a wall the drone flies beside,
 which stays as far away however far it flies. The side windows are left alone for the same
 reason (they look at the corridor's side walls). The memory holds for one line of flight: it
-is forgotten when the drone has moved aside or turned; when the drone has not closed in for
-``forget_s`` while reading further away (it moved, or the memory was wrong and the drone
-tries again, slowly); and while a person is seen in the window. A person walking ahead in a
-corridor does stay ahead: remembered, they would stop the drone behind them (the ninth
-session's attempt without this timed out behind walkers).
+is forgotten when the drone has moved aside or turned, and when the drone has not closed in
+for ``forget_s`` while reading further away (it moved, or the memory was wrong and the drone
+tries again, slowly). While a person is seen in the window, and for ``person_s`` after,
+nothing is recorded: a person walking ahead in a corridor does stay ahead, and remembered
+they would stop the drone behind them (the ninth session's attempt timed out behind
+walkers). What was recorded before is still applied: the detector also fires on a box face
+that fills the frame, and wiping the memory then (the tenth session), or setting it aside,
+lost it just when it mattered.
 """
 from __future__ import annotations
 
@@ -42,7 +50,10 @@ class ClosingConfig:
     forget_s: float = 1.0  # not closing in for this long, reading further away: forget
     still_m_s: float = 0.05  # m/s along the axis counted as not closing in
     margin_m: float = 0.15  # how much further a reading must be to count as "further away"
-    person_s: float = 1.0  # the window is left alone this long after a person was seen in it
+    support: int = 4  # recorded places this close together before their place counts ...
+    tol_m: float = 0.15  # ... within this many metres of each other
+    keep: int = 90  # places kept per line of flight (6 s at 15 frames/s)
+    person_s: float = 0.2  # nothing is recorded this long after a person was seen in the window
     hfov_deg: float = 90.0  # the camera's; the centre window is the middle half of the columns
     forward_m: float = 0.03  # camera ahead of the drone's centre
 
@@ -57,6 +68,7 @@ class ClosingMemory:
         self._window = CentreWindow(m, height, config.hfov_deg, config.forward_m) \
             if m is not None else None
         self._recent: deque[float] = deque(maxlen=3)
+        self._places: deque[float] = deque(maxlen=config.keep)
         self._person_t = -math.inf
         self._seen_t: float | None = None
         self._last: Pose | None = None
@@ -64,6 +76,7 @@ class ClosingMemory:
 
     def _restart(self, pose: Pose | None) -> None:
         self._recent.clear()  # read from elsewhere
+        self._places.clear()
         self.axis = math.radians(pose.yaw) if pose else 0.0
         self.flown = 0.0  # m along the axis since the line began
         self.aside = 0.0  # m across it
@@ -94,23 +107,35 @@ class ClosingMemory:
         cfg = self.cfg
         if d.people[1]:
             self._person_t = d.t
-        if d.t - self._person_t < cfg.person_s:
-            self.ahead, self._further_since = math.inf, None
-            self._recent.clear()
-            return
         self._recent.append(d.centre)
         med = float(np.median(self._recent))
         closing = pose.vx * math.cos(self.axis) + pose.vy * math.sin(self.axis) >= cfg.still_m_s
-        # Only closing in tells a reading wrong; and only a thing the map does not show.
-        if med < cfg.near_m and closing and med < self.mapped(pose) - cfg.mapped_m:
-            self.ahead = min(self.ahead, self.flown + med)
+        # Only closing in tells a reading wrong; only a thing the map does not show; and not
+        # a person, who may be walking away. (Forgetting, below, goes on regardless: a
+        # walker waits for a drone that hovers just ahead of them.)
+        if med < cfg.near_m and closing and med < self.mapped(pose) - cfg.mapped_m and \
+                not self.person_near(d.t):
+            self._places.append(self.flown + med)
+            self.ahead = self._nearest_supported()
         if not closing and med > self.ahead - self.flown + cfg.margin_m:
             if self._further_since is None:
                 self._further_since = d.t
             if d.t - self._further_since >= cfg.forget_s:
                 self.ahead, self._further_since = math.inf, None
+                self._places.clear()
         else:
             self._further_since = None
+
+    def _nearest_supported(self) -> float:
+        """The nearest place ``support`` recorded places agree on (their median)."""
+        n, places = self.cfg.support, sorted(self._places)
+        for i in range(len(places) - n + 1):
+            if places[i + n - 1] - places[i] <= self.cfg.tol_m:
+                return places[i + n // 2]
+        return math.inf
+
+    def person_near(self, t: float) -> bool:
+        return t - self._person_t < self.cfg.person_s
 
     def __call__(self, d: WindowDistances | None, pose: Pose) -> WindowDistances | None:
         self._moved(pose)

@@ -50,7 +50,7 @@ class FlightConfig:
     goal_fade_m: float = 1.2  # offset and bias fade to zero over the last metres
     arrive_m: float = 0.15  # goal reached this close along the last leg
     relocalise: bool = False  # fix the estimate on the map's walls (relocalise.py): no gain yet
-    closing: bool = False  # check a learned model's readings against the approach (closing.py): no gain yet
+    closing: bool = True  # check a learned model's readings against the approach (closing.py)
 
 
 @dataclass(frozen=True, slots=True)

@@ -92,12 +92,13 @@ def make_missions(maps: list[str], n: int, seed: int, min_route_m: float = 3.0,
 
 # ---------------------------------------------------------------------- flying one
 _MODEL = None
+_CLOSING = True  # the closing memory (control/closing.py), as `fly --no-closing` turns off
 
 
-def _init_worker(perception: str, detector: str = "people") -> None:
-    global _MODEL
+def _init_worker(perception: str, detector: str = "people", closing: bool = True) -> None:
+    global _MODEL, _CLOSING
     os.environ.setdefault("MUJOCO_GL", "egl")
-    _MODEL = _load_model(perception, detector)
+    _MODEL, _CLOSING = _load_model(perception, detector), closing
 
 
 def _load_model(perception: str, detector: str = "people"):
@@ -112,6 +113,7 @@ def _load_model(perception: str, detector: str = "people"):
 
 
 def fly(mission: Mission, model=None) -> Outcome:
+    from ..control.flight import FlightConfig
     from ..errors import MissionTimeoutError
     from ..maps import Obstacle, load_map
     from ..planner import plan
@@ -124,7 +126,8 @@ def fly(mission: Mission, model=None) -> Outcome:
                 obstacles=[Obstacle((o[0], o[1]), (o[2], o[3]), o[4]) for o in mission.obstacles],
                 people=[(tuple(map(tuple, p)), s) for p, s in mission.people] +
                 [(q.path, q.speed) for q in m.people],
-                progress=log.append, limit_s=mission.limit_s)
+                progress=log.append, limit_s=mission.limit_s,
+                config=FlightConfig(closing=_CLOSING))
     path = sum(math.dist(a[1:], b[1:]) for a, b in zip(r.trajectory, r.trajectory[1:]))
     if r.crashed:
         cause = f"collision: {r.crash_reason}"
@@ -147,18 +150,18 @@ def _fly_in_worker(mission: Mission) -> Outcome:
 
 
 def run(missions: list[Mission], perception: str, jobs: int = 1, on_done=None,
-        detector: str = "people") -> list[Outcome]:
+        detector: str = "people", closing: bool = True) -> list[Outcome]:
     """Fly every mission (``jobs`` processes); ``on_done(outcome)`` as each ends."""
     outcomes = []
     if jobs <= 1:
-        _init_worker(perception, detector)
+        _init_worker(perception, detector, closing)
         for mission in missions:
             outcomes.append(fly(mission))
             on_done and on_done(outcomes[-1])
         return outcomes
     ctx = multiprocessing.get_context("spawn")  # MuJoCo's GL contexts and torch want fresh ones
     with concurrent.futures.ProcessPoolExecutor(jobs, ctx, _init_worker,
-                                                (perception, detector)) as pool:
+                                                (perception, detector, closing)) as pool:
         for outcome in pool.map(_fly_in_worker, missions):
             outcomes.append(outcome)
             on_done and on_done(outcome)
@@ -264,7 +267,7 @@ def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
 
 def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
              out: Path | None = None, progress=print, detector: str = "people",
-             **route_limits) -> dict:
+             closing: bool = True, **route_limits) -> dict:
     missions = make_missions(maps, n, seed, **route_limits)
     t0 = time.monotonic()
     done = [0]
@@ -276,7 +279,7 @@ def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
                  f"{o.mission.goal} ({o.mission.route_m:.0f} m, {len(o.mission.obstacles)} "
                  f"boxes, {len(o.mission.people)} walkers): {what}; {o.flight_s:.0f} s, "
                  f"{o.miss_m:.2f} m off, clearance {o.clearance_m:.2f} m, {o.wall_s:.0f} s wall")
-    outcomes = run(missions, perception, jobs, report, detector)
+    outcomes = run(missions, perception, jobs, report, detector, closing)
     result = summary(outcomes, time.monotonic() - t0)
     if out is not None:
         write_logs(Path(out), outcomes)
