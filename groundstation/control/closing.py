@@ -76,11 +76,14 @@ class ClosingMemory:
 
     def _restart(self, pose: Pose | None) -> None:
         self._recent.clear()  # read from elsewhere
-        self._places.clear()
         self.axis = math.radians(pose.yaw) if pose else 0.0
         self.flown = 0.0  # m along the axis since the line began
         self.aside = 0.0  # m across it
-        self.ahead = math.inf  # m along the axis from the line's start
+        self._forget()
+
+    def _forget(self) -> None:
+        self._places.clear()
+        self.ahead = math.inf  # m along the axis from the line's start: _nearest_supported
         self._further_since: float | None = None
 
     def _moved(self, pose: Pose) -> None:
@@ -121,8 +124,7 @@ class ClosingMemory:
             if self._further_since is None:
                 self._further_since = d.t
             if d.t - self._further_since >= cfg.forget_s:
-                self.ahead, self._further_since = math.inf, None
-                self._places.clear()
+                self._forget()
         else:
             self._further_since = None
 
