@@ -122,6 +122,9 @@ DEFAULT_MAP = "maps/lab.yaml"
 NO_CLOSING_HELP = ("trust each frame's obstacle reading as it is: no closing memory (by default "
                    "a reading that does not get nearer as the drone flies toward it is "
                    "checked against the earlier ones; docs/flight.md)")
+NO_RELOCALISE_HELP = ("fly on the Flow deck's position estimate as it is (by default it is "
+                      "corrected across each corridor from where the side windows see its "
+                      "walls; docs/flight.md)")
 
 
 def cmd_route(args) -> int:
@@ -246,13 +249,14 @@ def _fly_real(args, m, route, goal, model) -> int:
     print(f"flying {args.uri} on {model.name}, camera {args.camera}", flush=True)
     asyncio.run(fly_to(Drone(mode=args.mode), args.uri, CaptureCamera(parse_source(args.camera)),
                        model, m, route, progress=lambda line: print(line, flush=True),
-                       config=_flight_config(args), safety=args.safety, limit_s=args.timeout))
+                       config=_flight_config(args, cruise=args.speed), safety=args.safety, limit_s=args.timeout))
     return 0
 
 
-def _flight_config(args):
+def _flight_config(args, **more):
+    """The FlightConfig of ``fly``'s and ``eval missions``' --no-* options (and ``more``)."""
     from .control.flight import FlightConfig
-    return FlightConfig(cruise=args.speed, closing=not args.no_closing)
+    return FlightConfig(closing=not args.no_closing, relocalise=not args.no_relocalise, **more)
 
 
 def _fly_dry_run(args, m, route, goal, model) -> int:
@@ -269,7 +273,7 @@ def _fly_dry_run(args, m, route, goal, model) -> int:
                      progress=lambda line: print(line, flush=True),
                      camera=CameraSpec(hfov_deg=args.fov),
                      artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
-                     config=_flight_config(args), realtime=args.realtime,
+                     config=_flight_config(args, cruise=args.speed), realtime=args.realtime,
                      limit_s=args.timeout, faults=args.inject, mode=args.mode,
                      safety=args.safety)
     speed = result.sim_time_s / max(result.wall_s, 1e-9)
@@ -594,7 +598,7 @@ def cmd_eval_missions(args) -> int:
           f"process(es)", flush=True)
     result = evaluate(args.maps, args.n, args.seed, perception, args.jobs, args.out,
                       progress=lambda line: print(line, flush=True), detector=args.detector,
-                      closing=not args.no_closing)
+                      config=_flight_config(args))
     causes = ", ".join(f"{k} {v}" for k, v in result["failures"].items()) or "none"
     print(f"success {result['successes']}/{result['missions']} "
           f"({100 * result['success_rate']:.0f} %), collisions {result['collisions']}, "
@@ -821,6 +825,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "models/people.pt, the default), hog, a checkpoint .pt or ONNX "
                           "file, or none (the obstacle network alone)")
     fly.add_argument("--no-closing", action="store_true", help=NO_CLOSING_HELP)
+    fly.add_argument("--no-relocalise", action="store_true", help=NO_RELOCALISE_HELP)
     fly.add_argument("--seed", type=int, default=0,
                      help="dry runs: textures, lights, people, sensor noise (default 0)")
     fly.add_argument("--speed", type=_number(0.1, 1.5), default=0.6,
@@ -1094,6 +1099,7 @@ def build_parser() -> argparse.ArgumentParser:
                            help="people seen in the obstacle distances, as `fly --detector`: "
                                 "people (default), hog, FILE, or none")
     emissions.add_argument("--no-closing", action="store_true", help=NO_CLOSING_HELP)
+    emissions.add_argument("--no-relocalise", action="store_true", help=NO_RELOCALISE_HELP)
     emissions.add_argument("--jobs", type=_positive_int, default=2,
                            help="missions flown at once, one process each (default 2)")
     emissions.add_argument("--out", metavar="DIR",

@@ -30,6 +30,7 @@ from .channels import Latest
 from .control.avoidance import Zones
 from .control.flight import Command, FlightConfig, FlightController
 from .control.closing import ClosingMemory
+from .control.map_obstacles import MapObstacles
 from .control.relocalise import Relocaliser
 from .control.safety import (CONTINUE, DOWN, ESTOP, HOVER, LAND, RECONNECT, Observed,
                              SafetyConfig, Supervisor, Trip)
@@ -239,7 +240,8 @@ async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
     loop = asyncio.get_running_loop()
     ctrl = FlightController(route, zones, config,
                             Relocaliser(m, m.cruise_height) if config.relocalise else None,
-                            ClosingMemory(m, m.cruise_height) if closing else None)
+                            ClosingMemory(m, m.cruise_height) if closing else None,
+                            MapObstacles(m, m.cruise_height))
     tm = drone.telemetry
     period = 1.0 / CONTROL_HZ
     next_tick = next_line = loop.time()

@@ -207,9 +207,9 @@ def test_free_distance_is_the_map_wall_along_a_ray():
 
 
 def test_readings_of_the_wall_ahead_pull_a_drifted_estimate_to_the_truth():
-    from groundstation.control.relocalise import Relocaliser
+    from groundstation.control.relocalise import RelocaliseConfig, Relocaliser
     m = _hall()
-    reloc = Relocaliser(m, 1.0)
+    reloc = Relocaliser(m, 1.0, RelocaliseConfig(facing=True))
     # 30 m flown with the estimate 0.3 m short: the drone is at x = 5.8, 1.17 m from the end
     # wall's face as the camera (3 cm ahead) sees it; it believes it is at x = 5.5.
     for k in range(301):
@@ -224,9 +224,9 @@ def test_readings_of_the_wall_ahead_pull_a_drifted_estimate_to_the_truth():
 
 
 def test_a_box_before_the_wall_and_a_grazed_side_wall_leave_the_estimate_alone():
-    from groundstation.control.relocalise import Relocaliser
+    from groundstation.control.relocalise import RelocaliseConfig, Relocaliser
     m = _hall()
-    reloc = Relocaliser(m, 1.0)
+    reloc = Relocaliser(m, 1.0, RelocaliseConfig(facing=True))
     for k in range(100):
         reloc.update(pose(k * 0.1 - 4.5, 0.0, t=k * 0.01), None)
     assert not reloc.update(pose(5.5, 0.0, t=2.0), seen(3, 0.6, 3, t=2.0))  # a box 0.9 m nearer
@@ -238,10 +238,10 @@ def test_a_box_before_the_wall_and_a_grazed_side_wall_leave_the_estimate_alone()
 
 
 def test_the_controller_flies_on_the_corrected_pose():
-    from groundstation.control.relocalise import Relocaliser
+    from groundstation.control.relocalise import RelocaliseConfig, Relocaliser
     m = _hall()
     route = plan(m, "b", "a")
-    ctrl = FlightController(route, relocaliser=Relocaliser(m, 1.0))
+    ctrl = FlightController(route, relocaliser=Relocaliser(m, 1.0, RelocaliseConfig(facing=True)))
     for k in range(301):  # 30 m of drift-prone flight, then the end wall read 0.3 m nearer
         ctrl.relocaliser.update(pose(k * 0.1 - 24.5, 0.0, t=k * 0.01), None)
     for k in range(40):
@@ -355,3 +355,107 @@ def test_the_closing_memory_leaves_the_map_walls_to_the_map():
     assert believed == pytest.approx([1.18] * 40)
     # Down the middle, the same reading is nothing the map shows: remembered.
     assert _approach(ClosingMemory(m, 1.0), [lambda x: 1.18] * 40)[-1] < 0.6
+
+
+def test_the_side_walls_pull_a_drifted_estimate_across_to_the_truth():
+    from groundstation.control.relocalise import Relocaliser
+    m = _hall()  # side walls at y = ±1
+    route = plan(m, "b", "a")
+    reloc = Relocaliser(m, 1.0)
+    for k in range(301):  # 30 m flown: the estimate may be well off by now
+        reloc.update(pose(k * 0.1 - 28.0, 0.0, t=k * 0.01), None)
+    # It believes it flies 0.3 m left of the centre line; it is 0.37 m right of it. The
+    # windows' edge rays (45°) meet the walls √2 times as far as the walls are beside it.
+    for k in range(40):
+        t = 3.1 + k * 0.04
+        x = 2.0 + 0.05 * k
+        reloc.update(pose(x, 0.3, t=t), seen(1.37 * math.sqrt(2), 3.0, 0.63 * math.sqrt(2), t=t),
+                     route.legs[0])
+    assert reloc.side_fixes == 40 and reloc.fixes == 0  # (facing fixes are off by default)
+    assert reloc.correct(pose(4.0, 0.3)).y == pytest.approx(-0.37, abs=0.05)
+    assert abs(reloc.correct(pose(4.0, 0.3)).x - 4.0) < 0.01  # nothing learnt along
+
+
+@pytest.mark.parametrize("what", ["box ahead", "person beside", "near the end wall",
+                                  "turned away"])
+def test_the_side_walls_leave_the_estimate_alone_when_something_else_is_seen(what):
+    from groundstation.control.relocalise import Relocaliser
+    m = _hall()
+    route = plan(m, "b", "a")
+    reloc = Relocaliser(m, 1.0)
+    for k in range(301):
+        reloc.update(pose(k * 0.1 - 28.0, 0.0, t=k * 0.01), None)
+    x, yaw, d = 3.0, 0.0, seen(1.41, 3.0, 1.41, t=3.1)  # down the middle: taken in
+    if what == "box ahead":  # nearer than the walls in both windows: the two disagree
+        d = seen(0.8, 0.8, 0.8, t=3.1)
+    elif what == "person beside":
+        d = replace(d, people=(True, False, False))
+    elif what == "near the end wall":  # (x = 7): it fills the windows' inner rays
+        x = 6.2
+    else:
+        yaw = 30.0
+    assert not reloc.update(pose(x, 0.0, yaw, t=3.1), d, route.legs[0])
+    assert reloc.side_fixes == 0 and reloc.offset.tolist() == [0.0, 0.0]
+    assert reloc.update(pose(3.0, 0.0, t=4.0), seen(1.41, 3.0, 1.41, t=4.0), route.legs[0])
+
+
+def test_a_person_seen_near_is_held_for_a_while_after_the_detector_loses_them():
+    from groundstation.control.person_hold import PersonHold
+    hold = PersonHold(hold_s=1.0, near_m=1.5)
+    flagged = replace(seen(3.0, 0.7, 3.0, t=0.0), people=(False, True, False))
+    assert hold(flagged).centre == 0.7
+    later = hold(seen(3.0, 1.9, 3.0, t=0.5))  # no box, read far: the person is still there
+    assert later.centre == 0.7 and later.people == (False, True, False) and later.left == 3.0
+    assert hold(seen(3.0, 1.9, 3.0, t=1.1)).centre == 1.9  # held no longer
+    far = replace(seen(3.0, 2.0, 3.0, t=2.0), people=(False, True, False))
+    hold(far)
+    assert hold(seen(3.0, 3.0, 3.0, t=2.1)).centre == 3.0  # not near: not held
+    hold(seen(3.0, 0.5, 3.0, t=3.0))  # near, but no person: the closing memory's business
+    assert hold(seen(3.0, 3.0, 3.0, t=3.1)).centre == 3.0
+
+
+def test_nothing_carries_the_drone_forward_in_the_danger_zone():
+    m = _hall()
+    # Turned 90° off the leg (as at a corner) and 0.3 m right of its line: the cross-track
+    # term pulls it left, which is straight ahead of the camera.
+    for d, forward in ((seen(3, 3, 3), True), (seen(3, 0.4, 3), False)):
+        ctrl = FlightController(plan(m, "b", "a"))
+        cmd = ctrl.step(pose(3.0, -0.3, yaw=90.0), d, 0.0)
+        assert cmd.vx > 0.3 if forward else cmd.vx <= 0.0
+
+
+@pytest.mark.parametrize("y,switched", [(0.0, True), (0.4, False)])
+def test_a_chosen_side_is_not_switched_for_the_wall_at_the_edge_of_the_room(y, switched):
+    # _hall is 2 m wide: 0.4 m of room either side of the centre line. Moved all the way to
+    # the chosen (left) side, the left window reads the wall it moved to.
+    ctrl = FlightController(plan(_hall(), "b", "a"))
+    assert ctrl.step(pose(3.0, y, t=0.0), seen(1.6, 1.0, 1.3, t=0.0), 0.0).decision.side == 1.0
+    sides = [ctrl.step(pose(3.0, y, t=t), seen(0.6, 1.0, 1.3, t=t), t).decision.side
+             for t in (0.1, 0.3, 0.5, 0.7, 0.9)]
+    assert (sides[-1] == -1.0) == switched
+
+
+def _hall_with(box, height):
+    from groundstation.maps import parse_map
+    return parse_map({"name": "hall", "cruise_height": 1.0, "ceiling": 2.5,
+                      "places": [{"id": "a", "xy": [0.0, 0.0]}, {"id": "b", "xy": [6.0, 0.0]}],
+                      "corridors": [{"between": ["a", "b"], "width": 2.0}],
+                      "obstacles": [{"box": {"min": box[0], "max": box[1]}, "height": height}]})
+
+
+def test_the_maps_own_boxes_are_put_into_the_readings():
+    from groundstation.control.map_obstacles import MapObstacles
+    m = _hall_with(((3.0, -0.9), (3.5, -0.3)), 1.4)  # a cabinet at the right wall
+    known = MapObstacles(m, 1.0)
+    left, centre, right = known.ranges(pose(2.0, 0.0))
+    # The camera, 3 cm ahead, is 0.97 m from the box's face, which starts 0.3 m to the right:
+    # rays 17.2° right and more meet it, 0.97 / cos 17.2° = 1.02 m away and further; the
+    # centre window's edge ray (26.6°) at 1.08 m.
+    assert left == math.inf
+    assert 1.01 < centre < 1.09 and 1.01 < right < 1.09
+    # A blind reading is handed on with the box in it: the drone slows for what the map shows.
+    ctrl = FlightController(plan(m, "b", "a"), known=known)
+    assert ctrl.step(pose(2.0, 0.0), seen(3, 3, 3), 0.0).decision.zone == DECISION
+    assert ctrl.step(pose(2.0, 0.0, yaw=180.0), seen(3, 3, 3), 0.1).decision.zone == SAFE  # behind
+    low = MapObstacles(_hall_with(((3.0, -0.9), (3.5, -0.3)), 0.8), 1.0)  # below the flight
+    assert low.ranges(pose(2.0, 0.0)) == (math.inf, math.inf, math.inf)

@@ -7,7 +7,7 @@ import yaml
 
 from groundstation import cli
 from groundstation.errors import FlightError
-from groundstation.maps import load_map, parse_map
+from groundstation.maps import Obstacle, load_map, parse_map
 from groundstation.perception import ObstacleModel
 from groundstation.planner import plan, split, tour
 from groundstation.sim.camera import Artefacts
@@ -107,10 +107,12 @@ class Blind(ObstacleModel):
 
 
 def test_a_crash_ends_the_flight_with_the_reason():
-    m = parse_map(STRAIGHT_WITH_BOX, "box-in-the-way")
-    m.obstacles[0] = type(m.obstacles[0])((4.0, -0.6), (4.6, 0.6), 1.5)  # right in the way
+    m = parse_map({**STRAIGHT_WITH_BOX, "obstacles": []}, "box-in-the-way")
+    # Right in the way, and not on the map (the controller puts the map's boxes into what
+    # the blind model reads).
+    box = Obstacle((4.0, -0.6), (4.6, 0.6), 1.5)
     result = dry_run(m, plan(m, "end"), seed=4, model=Blind(), progress=lambda _: None,
-                     artefacts=Artefacts.none())
+                     artefacts=Artefacts.none(), obstacles=[box])
     assert isinstance(result.error, FlightError) and result.error.exit_code == 5
     assert "crash" in str(result.error) and "obstacle" in str(result.error)
     assert result.crashed

@@ -60,7 +60,9 @@ class Arbiter:
         self._wrong_since: float | None = None  # the chosen side reading the nearer since
         self._checked = 0.0  # the side _check_side last saw
 
-    def decide(self, d: WindowDistances | None, now: float, max_age: float = 0.5) -> Decision:
+    def decide(self, d: WindowDistances | None, now: float, max_age: float = 0.5,
+               switch: bool = True) -> Decision:
+        """``switch``: a wrong side may be switched now (see above)."""
         z = self.zones
         if d is None or now - d.t > max_age:
             return Decision(BLIND, 0.0, 0.0, 0.0)  # no fresh view ahead: do not move forward
@@ -86,7 +88,10 @@ class Arbiter:
         self._safe_since = None
         if self.side == 0.0:
             self.side = 1.0 if left >= right else -1.0
-        self._check_side(left, right, now)
+        if switch:
+            self._check_side(left, right, now)
+        else:
+            self._wrong_since = None
         if centre < z.danger:
             scale = BACK_OFF if centre < z.back_off else 0.0
             return Decision(DANGER, scale, self.side, 1.0)

@@ -25,6 +25,8 @@ from ..planner import Route
 from ..types import Pose, WindowDistances
 from .avoidance import BLIND, DANGER, SAFE, Arbiter, Decision, Zones
 from .closing import ClosingMemory
+from .map_obstacles import MapObstacles
+from .person_hold import PersonHold
 from .relocalise import Relocaliser
 from .route import Progress, RouteFollower, wrap
 
@@ -49,8 +51,9 @@ class FlightConfig:
     flip_progress_m: float = 0.5  # m got on along the leg that forgets the time stopped
     goal_fade_m: float = 1.2  # offset and bias fade to zero over the last metres
     arrive_m: float = 0.15  # goal reached this close along the last leg
-    relocalise: bool = False  # fix the estimate on the map's walls (relocalise.py): no gain yet
+    relocalise: bool = True  # fix the estimate on the map's side walls (relocalise.py)
     closing: bool = True  # check a learned model's readings against the approach (closing.py)
+    person_hold_s: float = 1.0  # a person seen near is still there this long after (person_hold.py)
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,13 +71,18 @@ class FlightController:
     """``relocaliser``: corrects the drone's position estimate on the map's walls (see
     ``relocalise``); every pose the controller uses is the corrected one (``map_pose``).
     ``closing``: what the arbiter is given instead of the readings themselves (see
-    ``closing``): None for exact ones."""
+    ``closing``): None for exact ones. ``known``: the map's own obstacles, put into the
+    readings (``map_obstacles``). A person seen near is held for ``person_hold_s``
+    (``person_hold``)."""
 
     def __init__(self, route: Route, zones: Zones = Zones(), config: FlightConfig = FlightConfig(),
-                 relocaliser: Relocaliser | None = None, closing: ClosingMemory | None = None):
+                 relocaliser: Relocaliser | None = None, closing: ClosingMemory | None = None,
+                 known: MapObstacles | None = None):
         self.follower = RouteFollower(route)
         self.relocaliser = relocaliser
         self.closing = closing
+        self.known = known
+        self.person_hold = PersonHold(config.person_hold_s) if config.person_hold_s > 0 else None
         self.arbiter = Arbiter(zones)
         self.cfg = config
         self.offset = 0.0
@@ -90,8 +98,12 @@ class FlightController:
     def step(self, pose: Pose, distances: WindowDistances | None, now: float) -> Command:
         cfg = self.cfg
         if self.relocaliser:
-            self.relocaliser.update(pose, distances)
+            self.relocaliser.update(pose, distances, self.follower.current)
         pose = self.map_pose(pose)
+        if self.person_hold:
+            distances = self.person_hold(distances)
+        if self.known:
+            distances = self.known(distances, pose)
         if self.closing:
             distances = self.closing(distances, pose)
         dt = 0.0 if self._t is None else min(max(now - self._t, 0.0), 0.2)
@@ -101,11 +113,15 @@ class FlightController:
             self._leg, self.offset, self._along, self._clear_m = prog.leg, 0.0, None, math.inf
         flown = 0.0 if self._along is None else max(0.0, prog.along - self._along)
         self._along = prog.along
-        decision = self.arbiter.decide(distances, now)
         leg = self.follower.current
         fade = min(1.0, max(0.0, prog.left_total / cfg.goal_fade_m)) if self.follower.last_leg \
             else 1.0
         room = max(0.0, leg.width / 2 - cfg.wall_margin) * fade
+        # At the edge of the room on the chosen side, that side's window reads the wall the
+        # drone has moved to: no sign of a wrong choice (the flip below is for that case).
+        side = self.arbiter.side
+        decision = self.arbiter.decide(distances, now,
+                                       switch=not (side and side * prog.cross >= room - 0.05))
 
         # The lateral offset: pushed by avoidance to the chosen side's room, held while the
         # obstacle is passed, then forgotten with distance flown.
@@ -170,4 +186,10 @@ class FlightController:
         wy = speed * math.sin(h) + lateral * math.cos(h)
         vx = wx * math.cos(yaw) + wy * math.sin(yaw)
         vy = -wx * math.sin(yaw) + wy * math.cos(yaw)
+        if decision.zone == DANGER:
+            # Nothing carries the drone toward what is that close ahead: not the cross-track
+            # term either, which at a corner points down the old leg (mission 30, 1-based:
+            # the estimate 0.6 m short of the corner, the new leg's line pulled the drone into
+            # the end wall it was facing, 0.47 m off).
+            vx = min(vx, 0.0)
         return Command(vx, vy, yaw_rate, prog, decision, self.offset, arrived)

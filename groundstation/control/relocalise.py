@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..maps import CorridorMap, free_distance, free_rectangles
+from ..planner import Leg
 from ..types import Pose, WindowDistances
 from .route import wrap
 
@@ -37,6 +38,13 @@ class RelocaliseConfig:
     gate_m: float = 0.45  # innovations larger than this (or 2.5 σ) are something else
     max_speed: float = 1.0  # m/s; faster, frame and pose are too far apart
     max_turn_deg_s: float = 60.0  # deg/s, likewise
+    # Fix along the camera's axis on a wall that faces it: off, it lost missions (with the
+    # side walls on, 2 collisions in the 5 drift-failed missions re-flown, against none).
+    facing: bool = False
+    sides: bool = True  # fix across the leg on the corridor's two side walls
+    side_std_m: float = 0.3  # one cross-track measurement's error, inflated likewise
+    side_agree_m: float = 0.25  # the two walls' cross-tracks must agree this well
+    side_yaw_deg: float = 15.0  # flying this close to the leg's direction
 
 
 class CentreWindow:
@@ -56,6 +64,11 @@ class CentreWindow:
         return [free_distance(self.map, cx, cy, yaw + a, reach, self.height, self.rects)
                 for a in self.fan]
 
+    def cast(self, x: float, y: float, yaw: float, angle: float, reach: float) -> float:
+        """Metres along one ray ``angle`` (rad) left of the camera's axis, from the camera."""
+        cx, cy = x + self.forward_m * math.cos(yaw), y + self.forward_m * math.sin(yaw)
+        return free_distance(self.map, cx, cy, yaw + angle, reach, self.height, self.rects)
+
 
 class Relocaliser:
     """``correct(pose)`` gives the pose in the map frame; ``update(pose, distances)`` takes a
@@ -67,16 +80,18 @@ class Relocaliser:
         self._window = CentreWindow(m, height, config.hfov_deg, config.forward_m)
         self.offset = np.zeros(2)  # added to the estimate
         self.P = np.eye(2) * config.start_std_m ** 2
-        self.fixes = 0  # readings taken in
+        self.fixes = 0  # readings of a facing wall taken in
+        self.side_fixes = 0  # readings of the side walls taken in
         self._last: Pose | None = None
         self._seen_t: float | None = None
 
     def correct(self, pose: Pose) -> Pose:
         return replace(pose, x=pose.x + float(self.offset[0]), y=pose.y + float(self.offset[1]))
 
-    def update(self, pose: Pose, d: WindowDistances | None) -> bool:
-        """Grow the uncertainty by the distance flown; take ``d`` in if it is new and usable.
-        True when it was taken in."""
+    def update(self, pose: Pose, d: WindowDistances | None, leg: Leg | None = None) -> bool:
+        """Grow the uncertainty by the distance flown; take ``d`` in if it is new and usable
+        (the side walls too, when ``leg``, the leg being flown, is given). True when it was
+        taken in."""
         cfg = self.cfg
         if self._last is not None:
             flown = math.dist((pose.x, pose.y), (self._last.x, self._last.y))
@@ -95,6 +110,52 @@ class Relocaliser:
         lag = min(max(pose.t - d.t, 0.0), 0.2)  # the frame is older: where it was taken
         px, py = p.x - pose.vx * lag, p.y - pose.vy * lag
         yaw = math.radians(p.yaw)
+        side = cfg.sides and leg is not None and self._side_walls(px, py, yaw, d, leg)
+        return (cfg.facing and self._facing_wall(px, py, yaw, d)) or side
+
+    def _side_walls(self, px: float, py: float, yaw: float, d: WindowDistances,
+                    leg: Leg) -> bool:
+        """A cross-track fix from the two side windows. Flying down a corridor, each side
+        window's nearest surface is that side's wall, at the window's outer edge (the edge
+        ray meets the wall most steeply): a reading r there puts the wall r·sin(edge) to the
+        side. Both walls give the cross-track; where they agree, nothing else is in either
+        window (a box or person ahead makes both read nearer, which moves the two
+        cross-tracks apart), and NSIDORA's bias on walls, the same on both sides, cancels."""
+        cfg = self.cfg
+        if any(d.people[0::2]) or not (math.isfinite(d.left) and math.isfinite(d.right)):
+            return False
+        (x0, y0), (x1, y1) = leg.start.xy, leg.end.xy
+        h = math.atan2(y1 - y0, x1 - x0)
+        psi = wrap(yaw - h)
+        if abs(math.degrees(psi)) > cfg.side_yaw_deg:
+            return False
+        edge, half = math.radians(cfg.hfov_deg / 2), leg.width / 2
+        n = np.array([-math.sin(h), math.cos(h)])  # the leg's left
+        cross = float(n @ (np.array([px, py]) - np.array([x0, y0])))
+        # The map must show the same from here: plain side walls at the window's edges,
+        # nothing nearer inside either window (a corridor's mouth, a room, an end wall).
+        for sign, wall in ((1, half - cross), (-1, half + cross)):
+            expected = wall / math.sin(edge + sign * psi)
+            rays = [self._window.cast(px, py, yaw, sign * a, expected + 0.5)
+                    for a in (edge, edge / 2, 0.0)]
+            if abs(rays[0] - expected) > 0.05 or min(rays[1:]) < expected:
+                return False
+        from_left = half - d.left * math.sin(edge + psi)
+        from_right = d.right * math.sin(edge - psi) - half
+        if abs(from_left - from_right) > cfg.side_agree_m:
+            return False
+        z = (from_left + from_right) / 2
+        if abs(z) > half:
+            return False
+        s = float(n @ self.P @ n) + cfg.side_std_m ** 2
+        gain = self.P @ n / s
+        self.offset += gain * (z - cross)  # the truth is further along n by the innovation
+        self.P -= np.outer(gain, n @ self.P)
+        self.side_fixes += 1
+        return True
+
+    def _facing_wall(self, px: float, py: float, yaw: float, d: WindowDistances) -> bool:
+        cfg = self.cfg
         ranges = self._window.ranges(px, py, yaw, cfg.far_m + 1.0)
         fan = self._window.fan
         k = int(np.argmin(ranges))

@@ -92,13 +92,13 @@ def make_missions(maps: list[str], n: int, seed: int, min_route_m: float = 3.0,
 
 # ---------------------------------------------------------------------- flying one
 _MODEL = None
-_CLOSING = True  # the closing memory (control/closing.py), as `fly --no-closing` turns off
+_CONFIG = None  # the FlightConfig every mission flies with (`fly`'s options: --no-closing …)
 
 
-def _init_worker(perception: str, detector: str = "people", closing: bool = True) -> None:
-    global _MODEL, _CLOSING
+def _init_worker(perception: str, detector: str = "people", config=None) -> None:
+    global _MODEL, _CONFIG
     os.environ.setdefault("MUJOCO_GL", "egl")
-    _MODEL, _CLOSING = _load_model(perception, detector), closing
+    _MODEL, _CONFIG = _load_model(perception, detector), config
 
 
 def _load_model(perception: str, detector: str = "people"):
@@ -127,7 +127,7 @@ def fly(mission: Mission, model=None) -> Outcome:
                 people=[(tuple(map(tuple, p)), s) for p, s in mission.people] +
                 [(q.path, q.speed) for q in m.people],
                 progress=log.append, limit_s=mission.limit_s,
-                config=FlightConfig(closing=_CLOSING))
+                config=_CONFIG or FlightConfig())
     path = sum(math.dist(a[1:], b[1:]) for a, b in zip(r.trajectory, r.trajectory[1:]))
     if r.crashed:
         cause = f"collision: {r.crash_reason}"
@@ -150,18 +150,18 @@ def _fly_in_worker(mission: Mission) -> Outcome:
 
 
 def run(missions: list[Mission], perception: str, jobs: int = 1, on_done=None,
-        detector: str = "people", closing: bool = True) -> list[Outcome]:
+        detector: str = "people", config=None) -> list[Outcome]:
     """Fly every mission (``jobs`` processes); ``on_done(outcome)`` as each ends."""
     outcomes = []
     if jobs <= 1:
-        _init_worker(perception, detector, closing)
+        _init_worker(perception, detector, config)
         for mission in missions:
             outcomes.append(fly(mission))
             on_done and on_done(outcomes[-1])
         return outcomes
     ctx = multiprocessing.get_context("spawn")  # MuJoCo's GL contexts and torch want fresh ones
     with concurrent.futures.ProcessPoolExecutor(jobs, ctx, _init_worker,
-                                                (perception, detector, closing)) as pool:
+                                                (perception, detector, config)) as pool:
         for outcome in pool.map(_fly_in_worker, missions):
             outcomes.append(outcome)
             on_done and on_done(outcome)
@@ -267,7 +267,7 @@ def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
 
 def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
              out: Path | None = None, progress=print, detector: str = "people",
-             closing: bool = True, **route_limits) -> dict:
+             config=None, **route_limits) -> dict:
     missions = make_missions(maps, n, seed, **route_limits)
     t0 = time.monotonic()
     done = [0]
@@ -279,7 +279,7 @@ def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
                  f"{o.mission.goal} ({o.mission.route_m:.0f} m, {len(o.mission.obstacles)} "
                  f"boxes, {len(o.mission.people)} walkers): {what}; {o.flight_s:.0f} s, "
                  f"{o.miss_m:.2f} m off, clearance {o.clearance_m:.2f} m, {o.wall_s:.0f} s wall")
-    outcomes = run(missions, perception, jobs, report, detector, closing)
+    outcomes = run(missions, perception, jobs, report, detector, config)
     result = summary(outcomes, time.monotonic() - t0)
     if out is not None:
         write_logs(Path(out), outcomes)

@@ -1,0 +1,59 @@
+"""The map's own obstacles in the three windows.
+
+A map may mark what stands in its corridors for good (a cabinet, a printer: ``obstacles:``).
+NSIDORA reads those like anything else, and misreads them like anything else: in `eval
+missions` mission 76 (1-based) the lab's box beside the corridor read 0.8–1.1 m in the right
+window while it was 0.15–0.26 m away, and the drone slid into it. So each window's distance is
+handed on as the nearer of the reading and the map's boxes along that window's rays, cast
+from the (corrected) estimate. The walls are left to the reading: the corridor's side walls
+are in every side window, and a drifted estimate would put them where they are not.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from ..maps import CorridorMap
+from ..types import Pose, WindowDistances
+
+
+class MapObstacles:
+    def __init__(self, m: CorridorMap, height: float, hfov_deg: float = 90.0,
+                 forward_m: float = 0.03, rays: int = 9, reach: float = 5.0):
+        self.lo = np.array([ob.min for ob in m.obstacles if ob.height > height], float)
+        self.hi = np.array([ob.max for ob in m.obstacles if ob.height > height], float)
+        self.forward_m, self.reach = forward_m, reach
+        edge = math.radians(hfov_deg / 2)
+        mid = math.atan(0.5 * math.tan(edge))  # the centre window: the middle half of the columns
+        # Rays left of the camera's axis (rad) through the left, centre and right windows.
+        self.fans = (np.linspace(0.0, edge, rays), np.linspace(-mid, mid, rays),
+                     np.linspace(-edge, 0.0, rays))
+
+    def ranges(self, pose: Pose) -> tuple[float, float, float]:
+        """Metres to the nearest map obstacle in each window from ``pose`` (inf: none)."""
+        if not len(self.lo):
+            return math.inf, math.inf, math.inf
+        yaw = math.radians(pose.yaw)
+        o = np.array([pose.x + self.forward_m * math.cos(yaw),
+                      pose.y + self.forward_m * math.sin(yaw)])
+        out = []
+        for fan in self.fans:
+            a = yaw + fan
+            d = np.stack([np.cos(a), np.sin(a)], axis=1)[:, None, :]  # rays × 1 × 2
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t0, t1 = (self.lo - o) / d, (self.hi - o) / d  # rays × boxes × 2 (slabs)
+            t0, t1 = np.nan_to_num(t0, nan=-np.inf), np.nan_to_num(t1, nan=np.inf)
+            near = np.minimum(t0, t1).max(axis=2)
+            far = np.maximum(t0, t1).min(axis=2)
+            hit = (near <= far) & (far > 0) & (near < self.reach)
+            out.append(float(np.where(hit, np.maximum(near, 0.0), np.inf).min()))
+        return out[0], out[1], out[2]
+
+    def __call__(self, d: WindowDistances | None, pose: Pose) -> WindowDistances | None:
+        if d is None or not len(self.lo):
+            return d
+        left, centre, right = self.ranges(pose)
+        return replace(d, left=min(d.left, left), centre=min(d.centre, centre),
+                       right=min(d.right, right))
