@@ -15,6 +15,9 @@ the side *not* chosen (the drone moves and turns away from the thing). So when t
 side's own window reads nearer than the other by ``switch_m`` for ``switch_s``, the choice
 was wrong (made in a turn, or on a misread frame) and the side is switched: a box beside a
 corridor's mouth, chosen toward as the drone came round the corner, was flown into that way.
+Not at the edge of the room on the chosen side (the controller says when): there the chosen
+side's window reads the wall the drone has moved to, and switching flew the drone back into
+a box it was passing (mission 68, 1-based).
 """
 from __future__ import annotations
 
