@@ -260,7 +260,8 @@ async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
         link = tm.link_channel.value
         verdict = sup.check(Observed(
             now, drone.connected, drone.lost_reason, link.quality if link else None, pose,
-            status, camera.health(now), d, left, limit_s, now - t_takeoff))
+            status, camera.health(now), d, left, limit_s, now - t_takeoff,
+            ctrl.relocaliser.spread(now, sup.cfg.estimate_jump_s) if ctrl.relocaliser else 0.0))
         if verdict == HOVER:
             drone.set_hover(0.0, 0.0, 0.0)
             if sup.holding != holding and not holding:

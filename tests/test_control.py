@@ -459,3 +459,23 @@ def test_the_maps_own_boxes_are_put_into_the_readings():
     assert ctrl.step(pose(2.0, 0.0, yaw=180.0), seen(3, 3, 3), 0.1).decision.zone == SAFE  # behind
     low = MapObstacles(_hall_with(((3.0, -0.9), (3.5, -0.3)), 0.8), 1.0)  # below the flight
     assert low.ranges(pose(2.0, 0.0)) == (math.inf, math.inf, math.inf)
+
+
+def test_the_correction_spread_tells_a_failing_estimate_from_a_drifting_one():
+    from groundstation.control.relocalise import Relocaliser
+    m = _hall()
+    leg = plan(m, "b", "a").legs[0]
+    # Truly on the centre line. Drifting: the estimate 0.3 m off, steadily. Failing: thrown
+    # 0.4 m one way, then the other, each after many metres of (believed) flight. (The
+    # supervisor's threshold is held to in test_safety's flow-drift row.)
+    for offsets, fails in (([0.3, 0.3, 0.3], False), ([0.4, -0.4, 0.4], True)):
+        reloc, t = Relocaliser(m, 1.0), 0.0
+        for y in offsets:
+            for k in range(40):  # 20 m of estimated flight, no reading
+                t += 0.01
+                reloc.update(pose(2.0 + 0.5 * (k % 2), y, t=t), None)
+            for k in range(10):
+                t += 0.1
+                reloc.update(pose(2.5, y, t=t), seen(1.41, 3.0, 1.41, t=t), leg)
+        assert reloc.spread(t, 5.0) > 0.6 if fails else reloc.spread(t, 5.0) < 0.3
+    assert reloc.spread(t + 10.0, 5.0) == 0.0  # forgotten after the window

@@ -64,7 +64,8 @@ def no_threads_left():
     ("battery-sag@8s=0.5V", 8, "battery low", landed),
     ("battery-sag@8s", 8, "battery critical", landed),
     ("perception-nan@8s", 7, "returned (nan, nan, nan)", landed),
-    ("flow-drift=x50", 9, "outside the map", lambda r: not r.final["motors"]),
+    # The side walls' correction keeps the corrected estimate in the map; its jumps tell.
+    ("flow-drift=x50", 9, "position estimate", lambda r: not r.final["motors"]),
 ])
 def test_fault_ends_in_the_documented_safe_state(spec, code, message, end):
     result, lines = fly(spec)
@@ -104,9 +105,10 @@ def test_a_degraded_but_usable_link_still_reaches_the_goal(spec):
 def test_a_crash_reported_by_the_firmware_says_the_drone_is_down(capsys):
     from tests.test_fly import STRAIGHT_WITH_BOX, Blind
     from groundstation.maps import parse_map
-    m = parse_map(STRAIGHT_WITH_BOX, "box")
-    m.obstacles[0] = type(m.obstacles[0])((4.0, -0.6), (4.6, 0.6), 1.5)
-    result = dry_run(m, plan(m, "end"), seed=4, model=Blind(), progress=lambda _: None)
+    from groundstation.maps import Obstacle
+    m = parse_map({**STRAIGHT_WITH_BOX, "obstacles": []}, "box")  # a box the map does not show
+    result = dry_run(m, plan(m, "end"), seed=4, model=Blind(), progress=lambda _: None,
+                     obstacles=[Obstacle((4.0, -0.6), (4.6, 0.6), 1.5)])
     assert result.error.exit_code == 5 and "the drone is down" in str(result.error)
 
 

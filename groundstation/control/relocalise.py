@@ -15,6 +15,7 @@ readings while the drone moves fast or turns quickly (the frame and the pose wou
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -84,6 +85,18 @@ class Relocaliser:
         self.side_fixes = 0  # readings of the side walls taken in
         self._last: Pose | None = None
         self._seen_t: float | None = None
+        self._history: deque[tuple[float, float, float]] = deque()  # (t, offset) after fixes
+
+    def spread(self, now: float, window_s: float) -> float:
+        """Metres the correction has spanned over the last ``window_s`` (the diagonal of the
+        box round its values): a drifting estimate moves it slowly and once after a corner;
+        a failing one throws it back and forth."""
+        while self._history and self._history[0][0] < now - window_s:
+            self._history.popleft()
+        if not self._history:
+            return 0.0
+        xs, ys = [h[1] for h in self._history], [h[2] for h in self._history]
+        return math.hypot(max(xs) - min(xs), max(ys) - min(ys))
 
     def correct(self, pose: Pose) -> Pose:
         return replace(pose, x=pose.x + float(self.offset[0]), y=pose.y + float(self.offset[1]))
@@ -111,7 +124,10 @@ class Relocaliser:
         px, py = p.x - pose.vx * lag, p.y - pose.vy * lag
         yaw = math.radians(p.yaw)
         side = cfg.sides and leg is not None and self._side_walls(px, py, yaw, d, leg)
-        return (cfg.facing and self._facing_wall(px, py, yaw, d)) or side
+        taken = (cfg.facing and self._facing_wall(px, py, yaw, d)) or side
+        if taken:
+            self._history.append((d.t, float(self.offset[0]), float(self.offset[1])))
+        return taken
 
     def _side_walls(self, px: float, py: float, yaw: float, d: WindowDistances,
                     leg: Leg) -> bool:

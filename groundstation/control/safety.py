@@ -36,6 +36,11 @@ class SafetyConfig:
     battery_critical_v: float = 3.25  # V, every reading for 0.3 s: land now
     low_battery_finish_m: float = 3.0  # with a low battery, go on only if the goal is this near
     geofence_margin_m: float = 0.5  # estimate this far outside the free space: land
+    # The walls' correction of the estimate spanning this much within estimate_jump_s: the
+    # Flow deck's estimate is failing (a drift moves it slowly, and once after a corner; a
+    # failing one throws it about, and the corrected pose stays inside the map): land.
+    estimate_jump_m: float = 1.2
+    estimate_jump_s: float = 5.0
     reconnect_s: float = 10.0  # after a dropped link, try to reconnect this long
     max_distance_m: float = 100.0  # an obstacle distance above this is not a measurement
 
@@ -95,6 +100,7 @@ class Observed:
     goal_m: float  # distance left to the goal
     limit_s: float
     flight_s: float
+    correction_spread_m: float = 0.0  # Relocaliser.spread over estimate_jump_s
 
 
 class Supervisor:
@@ -162,6 +168,9 @@ class Supervisor:
                                                        margin=-cfg.geofence_margin_m):
             raise Trip(GeofenceError, f"position estimate ({o.pose.x:.2f}, {o.pose.y:.2f}) is "
                        f"outside the map by more than {cfg.geofence_margin_m:g} m", LAND)
+        if o.correction_spread_m > cfg.estimate_jump_m:
+            raise Trip(GeofenceError, f"position estimate failing: the walls moved it "
+                       f"{o.correction_spread_m:.1f} m within {cfg.estimate_jump_s:g} s", LAND)
         if o.flight_s > o.limit_s:
             raise Trip(MissionTimeoutError, f"not at the goal after {o.limit_s:.0f} s "
                        f"({o.goal_m:.1f} m to go)", LAND)
