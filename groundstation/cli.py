@@ -249,7 +249,8 @@ def _fly_real(args, m, route, goal, model) -> int:
     print(f"flying {args.uri} on {model.name}, camera {args.camera}", flush=True)
     asyncio.run(fly_to(Drone(mode=args.mode), args.uri, CaptureCamera(parse_source(args.camera)),
                        model, m, route, progress=lambda line: print(line, flush=True),
-                       config=_flight_config(args, cruise=args.speed), safety=args.safety, limit_s=args.timeout))
+                       config=_flight_config(args, cruise=args.speed), safety=args.safety,
+                       limit_s=args.timeout))
     return 0
 
 

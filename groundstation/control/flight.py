@@ -53,7 +53,7 @@ class FlightConfig:
     arrive_m: float = 0.15  # goal reached this close along the last leg
     relocalise: bool = True  # fix the estimate on the map's side walls (relocalise.py)
     closing: bool = True  # check a learned model's readings against the approach (closing.py)
-    person_hold_s: float = 1.0  # a person seen near is still there this long after (person_hold.py)
+    person_hold_s: float = 1.0  # a person seen near is there this long after (person_hold.py)
 
 
 @dataclass(frozen=True, slots=True)

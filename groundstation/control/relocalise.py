@@ -61,9 +61,7 @@ class CentreWindow:
 
     def ranges(self, x: float, y: float, yaw: float, reach: float) -> list[float]:
         """Metres along each ray from the drone at (x, y) facing ``yaw`` (rad, map frame)."""
-        cx, cy = x + self.forward_m * math.cos(yaw), y + self.forward_m * math.sin(yaw)
-        return [free_distance(self.map, cx, cy, yaw + a, reach, self.height, self.rects)
-                for a in self.fan]
+        return [self.cast(x, y, yaw, a, reach) for a in self.fan]
 
     def cast(self, x: float, y: float, yaw: float, angle: float, reach: float) -> float:
         """Metres along one ray ``angle`` (rad) left of the camera's axis, from the camera."""
