@@ -119,9 +119,8 @@ class FlightController:
         room = max(0.0, leg.width / 2 - cfg.wall_margin) * fade
         # At the edge of the room on the chosen side, that side's window reads the wall the
         # drone has moved to: no sign of a wrong choice (the flip below is for that case).
-        side = self.arbiter.side
         decision = self.arbiter.decide(distances, now,
-                                       switch=not (side and side * prog.cross >= room - 0.05))
+                                       switch=not _at_edge(self.arbiter.side, prog.cross, room))
 
         # The lateral offset: pushed by avoidance to the chosen side's room, held while the
         # obstacle is passed, then forgotten with distance flown.
@@ -140,7 +139,7 @@ class FlightController:
         # Creeping on in the decision zone does not count: at the edge of the room that is
         # how a box beside the path is passed, and flipping there flies into it.
         side = self.arbiter.side
-        at_edge = side != 0.0 and side * prog.cross >= room - 0.05
+        at_edge = _at_edge(side, prog.cross, room)
         if decision.zone in (SAFE, BLIND) or not at_edge or \
                 prog.along - self._cornered_at > cfg.flip_progress_m:
             self._cornered_s, self._cornered_at = 0.0, prog.along
@@ -193,3 +192,8 @@ class FlightController:
             # the end wall it was facing, 0.47 m off).
             vx = min(vx, 0.0)
         return Command(vx, vy, yaw_rate, prog, decision, self.offset, arrived)
+
+
+def _at_edge(side: float, cross: float, room: float) -> bool:
+    """Moved (within 5 cm) all the way to the room on the chosen ``side``."""
+    return side != 0.0 and side * cross >= room - 0.05
