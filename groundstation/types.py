@@ -99,6 +99,9 @@ class WindowDistances:
     # (left, centre, right): a person detector's box overlaps the window. What is read
     # there may walk away; see control/closing.py.
     people: tuple[bool, bool, bool] = (False, False, False)
+    # Each person the detector found: (metres to them, bearing rad left of the camera's
+    # axis). The controller remembers where they stand (control/person_memory.py).
+    people_at: tuple[tuple[float, float], ...] = ()
 
     def as_tuple(self) -> tuple[float, float, float]:
         return self.left, self.centre, self.right

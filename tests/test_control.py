@@ -399,19 +399,48 @@ def test_the_side_walls_leave_the_estimate_alone_when_something_else_is_seen(wha
     assert reloc.update(pose(3.0, 0.0, t=4.0), seen(1.41, 3.0, 1.41, t=4.0), route.legs[0])
 
 
-def test_a_person_seen_near_is_held_for_a_while_after_the_detector_loses_them():
-    from groundstation.control.person_hold import PersonHold
-    hold = PersonHold(hold_s=1.0, near_m=1.5)
-    flagged = replace(seen(3.0, 0.7, 3.0, t=0.0), people=(False, True, False))
-    assert hold(flagged).centre == 0.7
-    later = hold(seen(3.0, 1.9, 3.0, t=0.5))  # no box, read far: the person is still there
-    assert later.centre == 0.7 and later.people == (False, True, False) and later.left == 3.0
-    assert hold(seen(3.0, 1.9, 3.0, t=1.1)).centre == 1.9  # held no longer
-    far = replace(seen(3.0, 2.0, 3.0, t=2.0), people=(False, True, False))
-    hold(far)
-    assert hold(seen(3.0, 3.0, 3.0, t=2.1)).centre == 3.0  # not near: not held
-    hold(seen(3.0, 0.5, 3.0, t=3.0))  # near, but no person: the closing memory's business
-    assert hold(seen(3.0, 3.0, 3.0, t=3.1)).centre == 3.0
+def test_a_person_seen_near_is_remembered_where_they_stood():
+    from groundstation.control.person_memory import PersonMemory
+    mem = PersonMemory(keep_s=3.0, near_m=2.0, radius=0.25, keep_m=0.8)
+    # 0.7 m dead ahead of the camera (3 cm ahead of the drone at the origin, facing +x).
+    first = replace(seen(3.0, 0.7, 3.0, t=0.0), people=(False, True, False),
+                    people_at=((0.7, 0.0),))
+    mem.see(first, pose(0.0, 0.0, t=0.0))
+    assert [(round(p.x, 2), round(p.y, 2)) for p in mem.people] == [(0.98, 0.0)]
+    # Lost by the detector and read far: still there, and nearer after 0.3 m of flight.
+    later = seen(3.0, 1.9, 3.0, t=0.5)
+    mem.see(later, pose(0.3, 0.0, t=0.5))
+    d = mem(later, pose(0.3, 0.0, t=0.5))
+    # (The side windows overlap the middle of the picture: they see them too.)
+    assert d.as_tuple() == pytest.approx((0.4, 0.4, 0.4), abs=0.01) and not any(d.people)
+    # Turned 60° left: out of the centre window, at the edge of the right one.
+    turned = mem(later, pose(0.3, 0.0, yaw=60.0, t=0.5))
+    assert turned.centre == 1.9 and turned.left == 3.0
+    assert turned.right == pytest.approx(0.48, abs=0.01)
+    # Out of view (the drone turned away), it still keeps the drone from sliding into them:
+    # facing +y, a velocity toward +x loses what closes on them; moving away is untouched.
+    assert mem.keep_out(0.3, 0.2, pose(0.3, 0.0, yaw=90.0)) == pytest.approx((0.0, 0.2))
+    assert mem.keep_out(-0.3, 0.2, pose(0.3, 0.0, yaw=90.0)) == (-0.3, 0.2)
+    # In view, the readings carry them and the arbiter steers: no keep-out there.
+    assert mem.keep_out(0.3, 0.0, pose(0.3, 0.0)) == (0.3, 0.0)
+    # Forgotten 3 s after the last sighting; far people and non-people are not remembered.
+    mem.see(seen(3.0, 3.0, 3.0, t=3.1), pose(0.3, 0.0, t=3.1))
+    assert mem.people == []
+    mem.see(replace(seen(3.0, 2.5, 3.0, t=4.0), people_at=((2.5, 0.0),)), pose(0.0, 0.0))
+    mem.see(seen(3.0, 0.5, 3.0, t=4.1), pose(0.0, 0.0))
+    assert mem.people == []
+
+
+def test_two_people_side_by_side_are_both_remembered():
+    from groundstation.control.person_memory import PersonMemory
+    mem = PersonMemory()
+    d = replace(seen(1.0, 1.0, 3.0, t=0.0), people_at=((1.0, math.radians(20)),
+                                                       (1.0, math.radians(45))))
+    mem.see(d, pose(0.0, 0.0))
+    assert len(mem.people) == 2
+    # The same person seen again a little further on moves; the other stays.
+    mem.see(replace(d, t=0.1, people_at=((1.05, math.radians(20)),)), pose(0.0, 0.0, t=0.1))
+    assert len(mem.people) == 2 and max(p.t for p in mem.people) == 0.1
 
 
 def test_nothing_carries_the_drone_forward_in_the_danger_zone():

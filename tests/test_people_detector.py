@@ -1,5 +1,7 @@
 """The learned person detector: targets and decoding agree, the loss and a tiny training run,
 the people data set (format, resumable), scoring, and bad input."""
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -164,3 +166,7 @@ def test_people_found_bring_the_windows_they_cover_nearer():
     assert (d.t, d.source, model.name) == (7.5, "net", "net+one")
     assert d.as_tuple() == pytest.approx((2.5, 2.5, f * 0.5 / 50))  # 1.28 m, right window
     assert d.people == (False, False, True)  # and says where the person is (control/closing.py)
+    # ... and where they stand, for the controller's memory: 1.28 m, the box's centre 97 px
+    # right of the middle: atan(97 / 128) = 37.2° right (negative: left is positive).
+    ((r, bearing),) = d.people_at
+    assert r == pytest.approx(1.28) and math.degrees(bearing) == pytest.approx(-37.16, abs=0.01)

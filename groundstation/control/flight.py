@@ -26,7 +26,7 @@ from ..types import Pose, WindowDistances
 from .avoidance import BLIND, DANGER, SAFE, Arbiter, Decision, Zones
 from .closing import ClosingMemory
 from .map_obstacles import MapObstacles
-from .person_hold import PersonHold
+from .person_memory import PersonMemory
 from .relocalise import Relocaliser
 from .route import Progress, RouteFollower, wrap
 
@@ -53,7 +53,7 @@ class FlightConfig:
     arrive_m: float = 0.15  # goal reached this close along the last leg
     relocalise: bool = True  # fix the estimate on the map's side walls (relocalise.py)
     closing: bool = True  # check a learned model's readings against the approach (closing.py)
-    person_hold_s: float = 1.0  # a person seen near is there this long after (person_hold.py)
+    person_memory_s: float = 3.0  # a person seen near stands there this long after (person_memory.py)
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,8 +72,8 @@ class FlightController:
     ``relocalise``); every pose the controller uses is the corrected one (``map_pose``).
     ``closing``: what the arbiter is given instead of the readings themselves (see
     ``closing``): None for exact ones. ``known``: the map's own obstacles, put into the
-    readings (``map_obstacles``). A person seen near is held for ``person_hold_s``
-    (``person_hold``)."""
+    readings (``map_obstacles``). A person seen near is remembered where they stood for
+    ``person_memory_s``: in the readings, and kept out of the drone's way (``person_memory``)."""
 
     def __init__(self, route: Route, zones: Zones = Zones(), config: FlightConfig = FlightConfig(),
                  relocaliser: Relocaliser | None = None, closing: ClosingMemory | None = None,
@@ -82,7 +82,7 @@ class FlightController:
         self.relocaliser = relocaliser
         self.closing = closing
         self.known = known
-        self.person_hold = PersonHold(config.person_hold_s) if config.person_hold_s > 0 else None
+        self.people = PersonMemory(config.person_memory_s) if config.person_memory_s > 0 else None
         self.arbiter = Arbiter(zones)
         self.cfg = config
         self.offset = 0.0
@@ -100,8 +100,9 @@ class FlightController:
         if self.relocaliser:
             self.relocaliser.update(pose, distances, self.follower.current)
         pose = self.map_pose(pose)
-        if self.person_hold:
-            distances = self.person_hold(distances)
+        if self.people:
+            self.people.see(distances, pose)
+            distances = self.people(distances, pose)
         if self.known:
             distances = self.known(distances, pose)
         if self.closing:
@@ -183,6 +184,8 @@ class FlightController:
         h, yaw = prog.heading, math.radians(pose.yaw)
         wx = speed * math.cos(h) - lateral * math.sin(h)
         wy = speed * math.sin(h) + lateral * math.cos(h)
+        if self.people:
+            wx, wy = self.people.keep_out(wx, wy, pose)
         vx = wx * math.cos(yaw) + wy * math.sin(yaw)
         vy = -wx * math.sin(yaw) + wy * math.cos(yaw)
         if decision.zone == DANGER:

@@ -19,17 +19,22 @@ from ..maps import CorridorMap
 from ..types import Pose, WindowDistances
 
 
+def window_fans(hfov_deg: float = 90.0, rays: int = 9) -> tuple[np.ndarray, ...]:
+    """Rays left of the camera's axis (rad) through the left, centre and right windows (the
+    centre window: the middle half of the picture's columns)."""
+    edge = math.radians(hfov_deg / 2)
+    mid = math.atan(0.5 * math.tan(edge))
+    return (np.linspace(0.0, edge, rays), np.linspace(-mid, mid, rays),
+            np.linspace(-edge, 0.0, rays))
+
+
 class MapObstacles:
     def __init__(self, m: CorridorMap, height: float, hfov_deg: float = 90.0,
                  forward_m: float = 0.03, rays: int = 9, reach: float = 5.0):
         self.lo = np.array([ob.min for ob in m.obstacles if ob.height > height], float)
         self.hi = np.array([ob.max for ob in m.obstacles if ob.height > height], float)
         self.forward_m, self.reach = forward_m, reach
-        edge = math.radians(hfov_deg / 2)
-        mid = math.atan(0.5 * math.tan(edge))  # the centre window: the middle half of the columns
-        # Rays left of the camera's axis (rad) through the left, centre and right windows.
-        self.fans = (np.linspace(0.0, edge, rays), np.linspace(-mid, mid, rays),
-                     np.linspace(-edge, 0.0, rays))
+        self.fans = window_fans(hfov_deg, rays)
 
     def ranges(self, pose: Pose) -> tuple[float, float, float]:
         """Metres to the nearest map obstacle in each window from ``pose`` (inf: none)."""

@@ -14,6 +14,7 @@ import math
 
 from ..types import WindowDistances
 from . import ObstacleModel
+from .heading import box_bearing
 from .nsidora import WINDOWS
 from .people import PersonDetector, range_from_box
 
@@ -54,15 +55,17 @@ def nearer_with_people(d: tuple[float, float, float], boxes, width: int, height:
 
 
 def fuse_people(d: tuple[float, float, float], boxes, width: int, height: int, hfov_deg: float):
-    """(:func:`nearer_with_people`, which windows hold a person)."""
+    """(:func:`nearer_with_people`, which windows hold a person, each person's (range m,
+    bearing rad left of the axis))."""
     focal = (width / 2) / math.tan(math.radians(hfov_deg) / 2)
-    out, people = list(d), [False] * 3
+    out, people, at = list(d), [False] * 3, []
     for box in boxes:
         r = person_range(box, focal, height)
         hits = person_windows(box, width)
         out = [min(v, r) if hit else v for v, hit in zip(out, hits)]
         people = [p or hit for p, hit in zip(people, hits)]
-    return (out[0], out[1], out[2]), (people[0], people[1], people[2])
+        at.append((r, -box_bearing(box, width, focal)))
+    return (out[0], out[1], out[2]), (people[0], people[1], people[2]), tuple(at)
 
 
 class WithPeople(ObstacleModel):
@@ -79,8 +82,9 @@ class WithPeople(ObstacleModel):
         d = self.model(frame)
         h, w = frame.image.shape[:2]
         boxes = [det.box for det in self.detector(frame.image)]
-        (left, centre, right), people = fuse_people(d.as_tuple(), boxes, w, h, self.hfov_deg)
-        return WindowDistances(d.t, left, centre, right, d.source, people)
+        (left, centre, right), people, at = fuse_people(d.as_tuple(), boxes, w, h,
+                                                        self.hfov_deg)
+        return WindowDistances(d.t, left, centre, right, d.source, people, at)
 
 
 def with_people(model: ObstacleModel | None, detector: str, hfov_deg: float = 90.0):
