@@ -180,6 +180,26 @@ def test_turns_in_place_at_a_corner_and_arrives_at_the_goal():
     assert cmd.arrived and math.hypot(cmd.vx, cmd.vy) < 0.15
 
 
+def test_arrives_only_settled_on_the_goal_or_after_a_while_near_it():
+    def at(x, y, vx=0.0, vy=0.0, t=0.0):
+        return Pose(t, x, y, 1.0, 90.0, vx, vy, 0)
+
+    c = controller()
+    c.step(pose(14.0, 0.0, yaw=90.0), seen(3, 3, 3), 0.0)  # onto the last leg (to y = 6)
+    assert not c.step(at(14.0, 5.9, vy=0.3), seen(3, 3, 3), 0.1).arrived  # still moving
+    cmd = c.step(at(14.0, 5.9, vy=0.05), seen(3, 3, 3), 0.2)
+    assert cmd.arrived
+    # Slowing onto the goal: no faster than 1.2 m/s per metre left.
+    c = controller()
+    c.step(pose(14.0, 0.0, yaw=90.0), seen(3, 3, 3), 0.0)
+    assert c.step(at(14.0, 5.7), seen(3, 3, 3), 0.1).vx == pytest.approx(0.36, abs=0.01)
+    # 0.3 m across the goal: not there; 3 s after first coming that close (at 0.1 s), it is
+    # (held off by something).
+    assert not c.step(at(14.3, 5.95), seen(3, 3, 3), 0.2).arrived
+    assert not c.step(at(14.3, 5.95), seen(3, 3, 3), 3.0).arrived
+    assert c.step(at(14.3, 5.95), seen(3, 3, 3), 3.2).arrived
+
+
 def test_tour_visits_every_place_of_every_shipped_map():
     for name in ("lab", "ring", "office"):
         m = load_map(f"maps/{name}.yaml")

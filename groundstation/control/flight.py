@@ -50,7 +50,10 @@ class FlightConfig:
     flip_after_s: float = 1.5  # s stopped at the edge of the room before trying the other side
     flip_progress_m: float = 0.5  # m got on along the leg that forgets the time stopped
     goal_fade_m: float = 1.2  # offset and bias fade to zero over the last metres
-    arrive_m: float = 0.15  # goal reached this close along the last leg
+    arrive_m: float = 0.15  # goal reached this close (along and across the last leg) ...
+    settled_m_s: float = 0.1  # ... moving slower than this (the land command stops it there)
+    settle_s: float = 3.0  # or after this long within ``settle_m`` of it (held off by something)
+    settle_m: float = 0.4
     relocalise: bool = True  # fix the estimate on the map's side walls (relocalise.py)
     closing: bool = True  # check a learned model's readings against the approach (closing.py)
     person_memory_s: float = 3.0  # a person seen near stands there this long after (person_memory.py)
@@ -91,6 +94,7 @@ class FlightController:
         self._cornered_s, self._cornered_at = 0.0, 0.0
         self._along: float | None = None
         self._clear_m = math.inf  # m flown along the leg since the last obstacle reading
+        self._near_goal_t: float | None = None  # first tick within ``settle_m`` of the goal
 
     def map_pose(self, pose: Pose) -> Pose:
         return self.relocaliser.correct(pose) if self.relocaliser else pose
@@ -171,7 +175,9 @@ class FlightController:
             speed = min(speed, 0.0)  # turn first (backing off is still allowed)
         elif speed > 0:
             speed *= max(0.0, math.cos(math.radians(leg_error)))
-        arrived = self.follower.last_leg and prog.left_on_leg < cfg.arrive_m
+        arrived = self._arrived(prog, pose, now)
+        if self.follower.last_leg:  # come to rest on the goal, not past it
+            speed = min(speed, cfg.cross_gain * to_go)
         if arrived or (self.follower.last_leg and prog.left_on_leg < 0):
             speed = min(speed, 0.0) if not arrived else 0.0
             if prog.left_on_leg < 0:  # overshot: come back
@@ -195,6 +201,24 @@ class FlightController:
             # the end wall it was facing, 0.47 m off).
             vx = min(vx, 0.0)
         return Command(vx, vy, yaw_rate, prog, decision, self.offset, arrived)
+
+
+    def _arrived(self, prog: Progress, pose: Pose, now: float) -> bool:
+        """At the goal: within ``arrive_m`` of it and settled (landing from 0.35 m/s, as an
+        along-track test alone allowed, slid 0.2–0.4 m on: missions 80 and 91 of the
+        thirteenth session landed 0.52 and 0.54 m off); or ``settle_s`` within ``settle_m``."""
+        cfg = self.cfg
+        if not self.follower.last_leg:
+            return False
+        off = math.hypot(max(prog.left_on_leg, 0.0), prog.cross)
+        if off >= cfg.settle_m:
+            self._near_goal_t = None
+            return False
+        if self._near_goal_t is None:
+            self._near_goal_t = now
+        settled = math.hypot(pose.vx, pose.vy) < cfg.settled_m_s
+        return (prog.left_on_leg < cfg.arrive_m and off < cfg.arrive_m and settled) or \
+            now - self._near_goal_t >= cfg.settle_s
 
 
 def _at_edge(side: float, cross: float, room: float) -> bool:
