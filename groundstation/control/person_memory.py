@@ -15,8 +15,8 @@ People come and go, so they are remembered where they were seen, on the map, for
 turn back), as upright cylinders of ``radius``:
 - each window's reading is handed on as the nearer of the reading and the remembered people
   along that window's rays;
-- :meth:`keep_out` removes from a velocity the part that closes on a remembered person
-  nearer than ``keep_m`` (centre to centre), in view or not.
+- :meth:`keep_out` removes from a velocity the part that closes on a remembered person out
+  of the camera's view and nearer than ``keep_m`` (centre to centre).
 
 Only people seen nearer than ``near_m`` are remembered: further ones are seen again before
 they matter. A box or wall is the closing memory's business (``closing.py``).
@@ -32,8 +32,6 @@ from ..types import Pose, WindowDistances
 from .map_obstacles import window_fans
 from .route import wrap
 
-SURE_M = 0.9  # m: from here to ``near_m`` the detector finds nine people in ten
-
 
 @dataclass
 class _Seen:
@@ -44,20 +42,20 @@ class _Seen:
 
 class PersonMemory:
     def __init__(self, keep_s: float = 3.0, near_m: float = 2.0, radius: float = 0.25,
-                 keep_m: float = 0.8, same_m: float = 0.35, confirm_s: float = math.inf,
-                 hfov_deg: float = 90.0, forward_m: float = 0.03):
+                 keep_m: float = 0.8, same_m: float = 0.35, hfov_deg: float = 90.0,
+                 forward_m: float = 0.03):
         self.keep_s, self.near_m, self.radius = keep_s, near_m, radius
-        self.keep_m, self.same_m, self.confirm_s = keep_m, same_m, confirm_s
+        self.keep_m, self.same_m = keep_m, same_m
         self.hfov_deg, self.forward_m = hfov_deg, forward_m
         self.fans = window_fans(hfov_deg)
         self.people: list[_Seen] = []
 
     def see(self, d: WindowDistances | None, pose: Pose) -> None:
         """Remember the people in ``d`` (seen from ``pose``, the map-frame estimate). A
-        sighting replaces what was remembered within ``same_m`` of it. A remembered person
-        is forgotten ``keep_s`` after they were last seen, or sooner where the detector
-        would see them now (in view, 0.9 m to ``near_m`` away, where it finds nine in ten)
-        and has not for ``confirm_s``: they walked on."""
+        sighting replaces what was remembered within ``same_m`` of it (two people side by
+        side stay two); a remembered person is forgotten ``keep_s`` after the last sighting.
+        (Forgetting one in good view but not detected failed: the detector misses people
+        side-on at the picture's edge at 1 m.)"""
         if d is None:
             return
         yaw = math.radians(pose.yaw)
@@ -69,18 +67,7 @@ class PersonMemory:
             x, y = cx + (r + self.radius) * math.cos(a), cy + (r + self.radius) * math.sin(a)
             self.people = [p for p in self.people if math.hypot(p.x - x, p.y - y) >= self.same_m]
             self.people.append(_Seen(x, y, d.t))
-        kept = []
-        for p in self.people:
-            age = d.t - p.t
-            if age >= self.keep_s:
-                continue
-            dist = math.hypot(p.x - cx, p.y - cy)
-            off = abs(math.degrees(wrap(math.atan2(p.y - cy, p.x - cx) - yaw)))
-            if age > self.confirm_s and off < self.hfov_deg / 2 - 5 and \
-                    SURE_M < dist < self.near_m:
-                continue
-            kept.append(p)
-        self.people = kept
+        self.people = [p for p in self.people if d.t - p.t < self.keep_s]
 
     def ranges(self, pose: Pose) -> tuple[float, float, float]:
         """Metres to the nearest remembered person in each window from ``pose`` (inf: none)."""
