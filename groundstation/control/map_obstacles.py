@@ -28,6 +28,12 @@ def window_fans(hfov_deg: float = 90.0, rays: int = 9) -> tuple[np.ndarray, ...]
             np.linspace(-edge, 0.0, rays))
 
 
+def camera_xy(pose: Pose, forward_m: float) -> np.ndarray:
+    """Where the camera is on the map: ``forward_m`` ahead of the drone's centre."""
+    yaw = math.radians(pose.yaw)
+    return np.array([pose.x + forward_m * math.cos(yaw), pose.y + forward_m * math.sin(yaw)])
+
+
 class MapObstacles:
     def __init__(self, m: CorridorMap, height: float, hfov_deg: float = 90.0,
                  forward_m: float = 0.03, rays: int = 9, reach: float = 5.0):
@@ -41,8 +47,7 @@ class MapObstacles:
         if not len(self.lo):
             return math.inf, math.inf, math.inf
         yaw = math.radians(pose.yaw)
-        o = np.array([pose.x + self.forward_m * math.cos(yaw),
-                      pose.y + self.forward_m * math.sin(yaw)])
+        o = camera_xy(pose, self.forward_m)
         out = []
         for fan in self.fans:
             a = yaw + fan

@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..types import Pose, WindowDistances
-from .map_obstacles import window_fans
+from .map_obstacles import camera_xy, window_fans
 from .route import wrap
 
 
@@ -59,7 +59,7 @@ class PersonMemory:
         if d is None:
             return
         yaw = math.radians(pose.yaw)
-        cx, cy = pose.x + self.forward_m * math.cos(yaw), pose.y + self.forward_m * math.sin(yaw)
+        cx, cy = camera_xy(pose, self.forward_m)
         for r, bearing in d.people_at:
             if not r < self.near_m:
                 continue
@@ -74,8 +74,7 @@ class PersonMemory:
         if not self.people:
             return math.inf, math.inf, math.inf
         yaw = math.radians(pose.yaw)
-        o = np.array([pose.x + self.forward_m * math.cos(yaw),
-                      pose.y + self.forward_m * math.sin(yaw)])
+        o = camera_xy(pose, self.forward_m)
         c = np.array([(p.x, p.y) for p in self.people]) - o  # people × 2
         out = []
         for fan in self.fans:
