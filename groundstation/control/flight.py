@@ -202,7 +202,6 @@ class FlightController:
             vx = min(vx, 0.0)
         return Command(vx, vy, yaw_rate, prog, decision, self.offset, arrived)
 
-
     def _arrived(self, prog: Progress, pose: Pose, now: float) -> bool:
         """At the goal: within ``arrive_m`` of it and settled (landing from 0.35 m/s, as an
         along-track test alone allowed, slid 0.2–0.4 m on: missions 80 and 91 of the
@@ -217,8 +216,7 @@ class FlightController:
         if self._near_goal_t is None:
             self._near_goal_t = now
         settled = math.hypot(pose.vx, pose.vy) < cfg.settled_m_s
-        return (prog.left_on_leg < cfg.arrive_m and off < cfg.arrive_m and settled) or \
-            now - self._near_goal_t >= cfg.settle_s
+        return (off < cfg.arrive_m and settled) or now - self._near_goal_t >= cfg.settle_s
 
 
 def _at_edge(side: float, cross: float, room: float) -> bool:
