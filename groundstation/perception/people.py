@@ -3,15 +3,22 @@ SSD or YOLO person detector, or the simulator's exact boxes for tests) and a tra
 keeps one identity per person across frames.
 
     detector = HogDetector()
-    tracker = PersonTracker(camera_focal_px=128)
+    tracker = PersonTracker()
     for frame in frames:
-        tracks = tracker.update(frame.t, detector(frame.image), frame.image.shape)
+        tracks = tracker.update(frame.t, detector(frame.image), frame.image)
 
 The tracker is SORT-like: each track a constant-velocity Kalman filter (``cv2.KalmanFilter``)
 on the box centre and size, detections assigned to tracks by IoU with the Hungarian method
 (``scipy.optimize.linear_sum_assignment``); a track is confirmed after ``confirm`` hits and
 dropped after ``max_age_s`` without one. The same identities give each person's crop
 sequence for the semi-supervised loss on real recordings.
+
+Given the frames, it also keeps each person's colours (``appearance``: hue, saturation and
+value histograms of the torso and of the legs), DeepSORT's idea without a learned
+embedding: a passer-by who crosses in front of the followed person takes over a box, and
+boxes alone then hand them the followed person's identity. The colours keep the two apart
+in the assignment, notice when the followed track has become someone else, and pick the
+followed person out again when they come back into view.
 """
 from __future__ import annotations
 
@@ -124,8 +131,11 @@ class LearnedDetector(PersonDetector):
         if (w, h) != (WIDTH, HEIGHT):
             image = cv2.resize(image, (WIDTH, HEIGHT), interpolation=cv2.INTER_AREA)
         out = self._run(np.ascontiguousarray(image))[0]
-        return [Detection(box, score) for box, score in
-                decode(out, self.threshold, scale=(w / WIDTH, h / HEIGHT))]
+        found = decode(out, self.threshold, scale=(w / WIDTH, h / HEIGHT))
+        # A person near enough to fill the frame raises several peaks of the centre heat map,
+        # each with its own box of them: one is kept (CenterNet's "no NMS" holds for objects
+        # a few cells wide).
+        return _nms([b for b, _ in found], [s for _, s in found], self.threshold, overlap=0.5)
 
 
 def make_detector(name: str) -> PersonDetector:
@@ -215,6 +225,38 @@ class OracleDetector(PersonDetector):
 
 
 # ------------------------------------------------------------------ tracking
+LOOK_BINS = (8, 2, 2)  # hue, saturation, value: coarse, for boxes of a few hundred pixels
+
+
+def appearance(image: np.ndarray, box) -> np.ndarray | None:
+    """A person's colours: normalised hue × saturation × value histograms of the torso and
+    of the legs, each over the middle half of the box's width (the body, not the corridor
+    beside it). None for boxes too small to say."""
+    H, W = image.shape[:2]
+    x0, y0, x1, y1 = box
+    w, h = x1 - x0, y1 - y0
+    cx = (x0 + x1) / 2
+    xa, xb = int(max(0, cx - w / 4)), int(min(W, cx + w / 4 + 1))
+    if w < 6 or h < 16 or xb - xa < 2:
+        return None
+    parts = []
+    for top, bottom in ((0.2, 0.5), (0.55, 0.85)):  # torso, legs (fractions of the height)
+        ya, yb = int(max(0, y0 + top * h)), int(min(H, y0 + bottom * h + 1))
+        if yb - ya < 2:
+            return None
+        hsv = cv2.cvtColor(np.ascontiguousarray(image[ya:yb, xa:xb]), cv2.COLOR_RGB2HSV)
+        hist = cv2.calcHist([hsv], [0, 1, 2], None, list(LOOK_BINS), [0, 180, 0, 256, 0, 256])
+        parts.append(cv2.normalize(hist, None, 1, 0, cv2.NORM_L1).ravel())
+    return np.stack(parts).astype(np.float32)
+
+
+def look_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """0 for the same colours, 1 for none in common (Bhattacharyya, torso and legs averaged).
+    Measured on simulated walkers: the same person over 5 s 95 % ≤ 0.56, two people at the
+    same moment 95 % ≥ 0.50 and typically 0.7–0.8."""
+    return 0.5 * sum(cv2.compareHist(a[i], b[i], cv2.HISTCMP_BHATTACHARYYA) for i in (0, 1))
+
+
 def iou(a, b) -> float:
     ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
     iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
@@ -231,6 +273,8 @@ class Track:
     hits: int = 1
     box: tuple[float, float, float, float] = (0, 0, 0, 0)
     crops: list = field(default_factory=list)  # (t, crop) while ``keep_crops``
+    look: np.ndarray | None = None  # colours, averaged over clear sightings
+    seen_look: np.ndarray | None = None  # colours at the last clear sighting
 
     def predicted(self) -> tuple[float, float, float, float]:
         cx, cy, w, h = (float(v) for v in self.kf.statePost[:4, 0])
@@ -251,21 +295,40 @@ def _kalman(box, t: float) -> cv2.KalmanFilter:
 
 
 class PersonTracker:
-    """Keeps identities of the people in view; ``target`` is the one being followed (the
-    first confirmed track, kept while it lives; then the confirmed track nearest where the
-    target was last seen)."""
+    """Keeps identities of the people in view; ``target`` is the one being followed: the
+    first confirmed track (the nearest), kept while it lives and still looks like them; then
+    the confirmed track that looks most like them (about where and about as tall as they
+    were last seen, for the first ``retarget_any_s``).
+
+    With the frames given to ``update`` the colours take part (module docstring): a
+    detection goes to a track only if it looks like it (``look_gate``), and the target track
+    is taken for someone else after ``switched_after`` clear sightings in a row that do not
+    look like the followed person (a passer-by who took the box over).
+
+    The thresholds are distances to the followed person's colours (``look_distance``,
+    averaged over their clear sightings), from simulated walks: the same person 90 % ≤ 0.37
+    and 99 % ≤ 0.62, someone else 95 % ≥ 0.45 (median 0.6)."""
 
     def __init__(self, confirm: int = 2, max_age_s: float = 1.0, min_iou: float = 0.2,
-                 keep_crops: bool = False):
+                 keep_crops: bool = False, look_gate: float = 0.7, learn_look: float = 0.35,
+                 unlike_look: float = 0.45, same_look: float = 0.5, switched_after: int = 3):
         self.confirm, self.max_age_s, self.min_iou = confirm, max_age_s, min_iou
         self.keep_crops = keep_crops
+        self.look_gate = look_gate  # a detection this unlike a track is not theirs
+        self.learn_look = learn_look  # sightings this like the followed person teach their look
+        self.unlike_look = unlike_look  # … and this unlike them count towards a switch
+        self.same_look, self.switched_after = same_look, switched_after
         self.tracks: list[Track] = []
         self._next = 1
         self._t: float | None = None
         self.target_id: int | None = None
+        self.target_look: np.ndarray | None = None  # the followed person's colours
         self._target_last: tuple | None = None
         self._target_t = 0.0
-        self.retarget_any_s = 3.0  # s after losing the target when anyone will do
+        self._unlike = 0  # clear sightings in a row of the target track unlike the target
+        self._not_target: dict[int, float] = {}  # tracks found to be someone else → when
+        self.not_target_s = 1.5  # s before such a track may be taken for them again
+        self.retarget_any_s = 3.0  # s after losing the target when anyone like them will do
 
     def update(self, t: float, detections: list[Detection], image: np.ndarray | None = None
                ) -> list[Track]:
@@ -277,23 +340,40 @@ class PersonTracker:
             tr.kf.predict()
             tr.kf.statePost = tr.kf.statePre.copy()
             tr.kf.errorCovPost = tr.kf.errorCovPre.copy()
+        # A box that overlaps another shows two people's colours: it is matched on boxes
+        # alone and teaches no track its colours.
+        clear = [all(iou(d.box, e.box) < 0.05 for e in detections if e is not d)
+                 for d in detections]
+        looks = [appearance(image, d.box) if image is not None and ok else None
+                 for d, ok in zip(detections, clear)]
         pairs = []
         if self.tracks and detections:
-            cost = np.array([[1.0 - iou(tr.predicted(), d.box) for d in detections]
-                             for tr in self.tracks])
+            overlap = np.array([[iou(tr.predicted(), d.box) for d in detections]
+                                for tr in self.tracks])
+            unlike = np.array([[look_distance(tr.look, lk) if tr.look is not None and
+                                lk is not None else np.nan for lk in looks]
+                               for tr in self.tracks])
+            allowed = (overlap >= self.min_iou) & ~(unlike > self.look_gate)
+            cost = np.where(allowed, 1.0 - overlap + np.nan_to_num(unlike, nan=0.3), 1e3)
             rows, cols = linear_sum_assignment(cost)
-            pairs = [(r, c) for r, c in zip(rows, cols) if 1.0 - cost[r, c] >= self.min_iou]
+            pairs = [(r, c) for r, c in zip(rows, cols) if allowed[r, c]]
         matched = {c for _, c in pairs}
         for r, c in pairs:
             tr, box = self.tracks[r], detections[c].box
             tr.kf.correct(np.array([[(box[0] + box[2]) / 2], [(box[1] + box[3]) / 2],
                                     [box[2] - box[0]], [box[3] - box[1]]], np.float32))
             tr.t_seen, tr.hits, tr.box = t, tr.hits + 1, box
+            tr.seen_look = looks[c]
+            if looks[c] is not None:
+                tr.look = looks[c] if tr.look is None else 0.8 * tr.look + 0.2 * looks[c]
         for c, d in enumerate(detections):
             if c not in matched:
-                self.tracks.append(Track(self._next, _kalman(d.box, t), t, 1, d.box))
+                self.tracks.append(Track(self._next, _kalman(d.box, t), t, 1, d.box,
+                                         look=looks[c], seen_look=looks[c]))
                 self._next += 1
         self.tracks = [tr for tr in self.tracks if t - tr.t_seen <= self.max_age_s]
+        self._not_target = {i: when for i, when in self._not_target.items()
+                            if t - when <= self.not_target_s}
         if self.keep_crops and image is not None:
             from .heading import crop_box
             for tr in self.tracks:
@@ -304,26 +384,53 @@ class PersonTracker:
 
     def _choose_target(self) -> None:
         live = {tr.id: tr for tr in self.tracks if tr.hits >= self.confirm}
-        if self.target_id in live:
-            self._target_last = live[self.target_id].box
+        tr = live.get(self.target_id)
+        if tr is not None and tr.t_seen == self._t and tr.seen_look is not None:
+            if self.target_look is None:
+                self.target_look = tr.seen_look
+            else:
+                d = look_distance(self.target_look, tr.seen_look)
+                self._unlike = self._unlike + 1 if d > self.unlike_look else 0
+                if self._unlike >= self.switched_after:  # someone else has this box now
+                    self._not_target[tr.id] = self._t
+                    self.target_id, tr = None, None
+                elif d <= self.learn_look:
+                    self.target_look = 0.9 * self.target_look + 0.1 * tr.seen_look
+        if tr is not None:
+            self._target_last = tr.box
             self._target_t = self._t
             return
+        live = {i: c for i, c in live.items() if i not in self._not_target}
         if not live:
             return
-        last = self._target_last
-        if last is None or self._t - self._target_t > self.retarget_any_s:
-            pick = max(live.values(), key=lambda tr: tr.box[3] - tr.box[1])  # the nearest
+        last, lost = self._target_last, self._t - self._target_t
+        if self.target_look is not None:
+            # The followed person again: whoever looks most like them, if anyone does.
+            gate = self.same_look if lost <= self.retarget_any_s else self.same_look + 0.1
+            like = {i: look_distance(self.target_look, c.look) for i, c in live.items()
+                    if c.look is not None}
+            like = {i: d for i, d in like.items() if d <= gate}
+            if lost <= self.retarget_any_s and last is not None:
+                h = last[3] - last[1]
+                like = {i: d for i, d in like.items()
+                        if 0.6 * h <= live[i].box[3] - live[i].box[1] <= 1.6 * h}
+            if not like:
+                return
+            pick = live[min(like, key=like.get)]
+        elif last is None or lost > self.retarget_any_s:
+            pick = max(live.values(), key=lambda c: c.box[3] - c.box[1])  # the nearest
         else:
             # The followed person again: about where and about as tall as they were last
             # (a detector's false alarm on a door or a far stranger does not qualify).
             h = last[3] - last[1]
-            like = [tr for tr in live.values() if 0.6 * h <= tr.box[3] - tr.box[1] <= 1.6 * h]
+            like = [c for c in live.values() if 0.6 * h <= c.box[3] - c.box[1] <= 1.6 * h]
             if not like:
                 return
             cx, cy = (last[0] + last[2]) / 2, (last[1] + last[3]) / 2
-            pick = min(like, key=lambda tr: math.hypot((tr.box[0] + tr.box[2]) / 2 - cx,
-                                                       (tr.box[1] + tr.box[3]) / 2 - cy))
+            pick = min(like, key=lambda c: math.hypot((c.box[0] + c.box[2]) / 2 - cx,
+                                                      (c.box[1] + c.box[3]) / 2 - cy))
         self.target_id = pick.id
+        self._unlike = 0
         self._target_last = pick.box
         self._target_t = self._t
 
@@ -360,7 +467,7 @@ class PersonPerception:
         image = frame.image
         dets = self.detector(image, frame.people) if isinstance(self.detector, OracleDetector) \
             else self.detector(image)
-        self.tracker.update(frame.t, dets)
+        self.tracker.update(frame.t, dets, image)
         tr = self.tracker.target
         if tr is None:
             return None
