@@ -170,7 +170,8 @@ def test_follower_trails_then_searches_when_the_person_is_lost():
 def test_follower_looks_round_the_corner_a_person_walked_round():
     """An L-shaped corridor: east along y = 0, then north at x = 5. The person walks east to
     the corner and is lost there; the camera turns to where they should be (north, round the
-    corner), not straight on or to a fixed side; with no corridor to bend into it looks on."""
+    corner), not straight on or to a fixed side, and the drone follows them there; with no
+    corridor to bend into it looks on."""
     def free(x, y):
         return (-1 <= y <= 1 and -1 <= x <= 6) or (4 <= x <= 6 and -1 <= y <= 10)
 
@@ -181,11 +182,16 @@ def test_follower_looks_round_the_corner_a_person_walked_round():
     assert ahead[1] > 1.2 and 4 <= ahead[0] <= 6  # round the corner, in the north corridor
     cmd = f.step(_pose(x=1.0, t=4.5), None, None, 4.5)
     assert cmd.state == TRAILING and cmd.yaw_rate > 0  # flying on, the camera turned left
-    last = f.trail[-1]  # where they were last seen: the drone flies there, then searches
+    last = f.trail[-1]  # where they were last seen
     for k in range(1, 13):
         u, t = k / 12, 4.5 + 0.125 * k
         cmd = f.step(_pose(x=1.0 + u * (last[0] - 1.0), y=u * last[1], t=t), None, None, t)
-    assert cmd.state == SEARCHING and cmd.yaw_rate > 0
+    # There, 3.5 s after the last sighting: on after where they should be, round the corner
+    # (left, north), the camera turning that way.
+    assert cmd.state == TRAILING and cmd.vy > 0.3 and cmd.yaw_rate > 0
+    # Past predict_s (4 s): no guess is trusted; hover at the last sighting and search.
+    cmd = f.step(_pose(x=last[0], y=last[1], t=7.0), None, None, 7.0)
+    assert cmd.state == SEARCHING and cmd.vx == cmd.vy == 0.0 and cmd.yaw_rate != 0
     straight = PersonFollower(free=lambda x, y: -1 <= y <= 1 and -1 <= x <= 60)
     for k in range(6):
         straight.step(_pose(t=k * 0.5), _track(k * 0.5, 2.0 + 0.5 * k, 0.05), None, k * 0.5)

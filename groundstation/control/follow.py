@@ -5,7 +5,9 @@ How, and why:
 - Where the person walked is kept as a *trail* of map-frame points (the drone's position
   estimate plus the person's range — from the box height — and bearing). The drone flies
   along the trail, not straight at the person: round a corner the straight line goes
-  through the wall; the trail goes where the person could walk.
+  through the wall; the trail goes where the person could walk. With the map, it flies
+  straight to the farthest trail point in a clear line (string pulling): it cuts the
+  corners the person walked round, and a point it has overshot is not flown back to.
 - Speed along the trail closes the error between the trail length (drone → person) and the
   set distance, plus, with ``feed_forward``, the person's own velocity: their walking speed
   (from how their position moved, smoothed) along the walking direction the heading network
@@ -15,13 +17,18 @@ How, and why:
 - Yaw turns the camera onto the person (proportional to the box's bearing).
 - Obstacles: anything in a window nearer than the person is an obstacle; in the danger zone
   forward motion stops and the drone slides away from the nearer side.
+- Walls on the map: the speed in each direction is capped by the map's room that way
+  (``room``), so that the drone stops ``wall_m`` short of a wall in ``wall_tau`` seconds
+  whatever the readings say (a misread side window pushed it into a corridor's wall), and
+  slides along the wall, up to 60° off the way asked, where that is open.
 - Backwards (a person walking at the drone) is limited to ``back_max``: the camera does not
   see behind; people step aside for a hovering drone.
-- Lost (no detection for ``lost_after_s``): fly on along the trail to where the person was
-  last seen, the camera turned towards where they should be by now (on from the last
-  sighting at their pace, bending with the corridor as a walker does: a person lost at a
-  corner is round it); then hover facing that point for ``predict_s``, then sweep by yawing
-  toward the side they left by; ``land_after_s`` after the last sighting the flight lands.
+- Lost (no detection for ``lost_after_s``): for ``predict_s``, follow where the person
+  should be by now (on from the last sighting at their pace, bending with the corridor as
+  a walker does: a person lost at a corner is round it) as if it were them: along the trail
+  and on along that walk, at the set distance, the camera towards them. Then fly to where
+  they were last seen and sweep by yawing toward the side they left by; ``land_after_s``
+  after the last sighting the flight lands.
 """
 from __future__ import annotations
 
@@ -62,6 +69,9 @@ class FollowConfig:
     side_push: float = 0.4  # m/s away from a near side
     slow: float = 1.0  # m, an obstacle nearer than this (and than the person) slows the drone
     slow_speed: float = 0.3  # m/s
+    open_bearing: float = 15.0  # deg: a person seen whole this near the axis opens the way
+    wall_m: float = 0.2  # m kept from the map's walls ...
+    wall_tau: float = 0.5  # ... when stopping in this many seconds
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,11 +87,12 @@ class FollowCommand:
 
 class PersonFollower:
     """``free(x, y)``: whether a map point is open floor (the corridor map's test, with a
-    margin): trail points a bad range puts inside a wall are not flown to."""
+    margin): trail points a bad range puts inside a wall are not flown to. ``room(x, y,
+    angle)``: metres of open floor from (x, y) along the map-frame angle (rad)."""
 
-    def __init__(self, config: FollowConfig = FollowConfig(), free=None):
+    def __init__(self, config: FollowConfig = FollowConfig(), free=None, room=None):
         self.cfg = config
-        self.free = free
+        self.free, self.room = free, room
         self.range: float | None = None
         self.trail: list[tuple[float, float]] = []  # map frame, oldest first; last = the person
         self._last_bearing = 0.0
@@ -207,19 +218,45 @@ class PersonFollower:
     def walking_speed(self) -> float:
         return min(self.cfg.walk_max, math.hypot(*self._vel))
 
+    def _clear(self, a, b) -> bool:
+        """Whether the straight line a → b is open floor (the map's free test every 0.15 m)."""
+        n = max(1, int(math.dist(a, b) / 0.15))
+        return all(self.free(a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n)
+                   for k in range(1, n + 1))
+
+    def _farthest_clear(self, here, points) -> int:
+        """The index of the farthest of ``points`` the drone can fly to in a straight line
+        (0 without a map, or when none is)."""
+        if self.free is not None:
+            for k in range(len(points) - 1, 0, -1):
+                if self._clear(here, points[k]):
+                    return k
+        return 0
+
     def _trail_ahead(self, pose: Pose) -> tuple[tuple[float, float] | None, float]:
         """The next trail point to fly to and the trail's length from the drone to its end."""
         here = (pose.x, pose.y)
-        # Passed points go; so do points behind a later one the drone is already nearer.
+        # Passed points go; so do points behind a later one the drone is already nearer,
+        # and those before the farthest one in a clear line.
         while len(self.trail) > 1 and (math.dist(here, self.trail[0]) < self.cfg.reached_m or
                                        math.dist(here, self.trail[1]) <
                                        math.dist(self.trail[0], self.trail[1])):
             self.trail.pop(0)
+        del self.trail[:self._farthest_clear(here, self.trail)]
         if not self.trail:
             return None, 0.0
-        length = math.dist(here, self.trail[0]) + sum(
-            math.dist(a, b) for a, b in zip(self.trail, self.trail[1:]))
-        return self.trail[0], length
+        return self.trail[0], _length(here, self.trail)
+
+    def _phantom(self, pose: Pose, lost: float):
+        """Lost, within ``predict_s``: the way to where the person should be now — the trail,
+        then their predicted walk up to that point — as (next point, length), or None."""
+        target = self.predicted(lost) if lost < self.cfg.predict_s else None
+        if target is None or len(self._path) < 2:
+            return None
+        route = self.trail + self._path[1:self._path.index(target) + 1]
+        here = (pose.x, pose.y)
+        k = self._farthest_clear(here, route)
+        return route[k], _length(here, route[k:])
 
     # ------------------------------------------------------------ the command
     def step(self, pose: Pose, track: PersonTrack | None, distances: WindowDistances | None,
@@ -254,11 +291,19 @@ class PersonFollower:
             yaw_rate = -cfg.yaw_gain * math.degrees(bearing)
             state = FOLLOWING
         else:
-            # On at the person's walking pace (they go on walking), never faster than the
-            # trail's length calls for.
-            speed = min(cfg.range_gain * length, max(0.3, self.walking_speed())) \
-                if point is not None and length > cfg.reached_m else 0.0
             target = self.predicted(lost) if lost < cfg.predict_s else None
+            phantom = self._phantom(pose, lost)
+            if phantom is not None:
+                # Following where they should be, as if seen: at the set distance and their pace.
+                point, length = phantom
+                pace = min(cfg.walk_max, max(0.6, math.hypot(*self._last_vel)))
+                speed = max(0.0, cfg.range_gain * (length - cfg.distance) + pace) \
+                    if length > cfg.reached_m else 0.0
+            else:
+                # On to the last sighting at the person's walking pace, never faster than
+                # the trail's length calls for.
+                speed = min(cfg.range_gain * length, max(0.3, self.walking_speed())) \
+                    if point is not None and length > cfg.reached_m else 0.0
             look = None if target is None or math.dist(target, (pose.x, pose.y)) < 0.5 else \
                 -wrap(math.atan2(target[1] - pose.y, target[0] - pose.x) - yaw)
             if point is not None and speed > 0:
@@ -294,14 +339,47 @@ class PersonFollower:
         if distances is not None and now - distances.t < 0.5:
             left, centre, right = distances.as_tuple()
             person_near = (self.range if self.range is not None else cfg.distance) - 0.6
+            # The person seen whole near the middle of the picture: the way straight to them
+            # is open (they would be hidden otherwise), so a nearer reading in the centre
+            # window is its edges (the walls of a narrow corridor) or a misreading, and does
+            # not slow the drone that flies at them; it still stops it in the danger zone.
+            way_open = visible and track.seen and track.range_m is not None and \
+                abs(track.bearing) < math.radians(cfg.open_bearing)
             if centre < person_near:  # something between the drone and the person
                 if centre < cfg.danger:
                     vx = min(vx, 0.0)
-                elif centre < cfg.slow:
+                elif centre < cfg.slow and not way_open:
                     vx = min(vx, cfg.slow_speed)
             if left < cfg.danger and left < person_near:
                 vy -= cfg.side_push
             if right < cfg.danger and right < person_near:
                 vy += cfg.side_push
+        if self.room is not None:
+            vx, vy = self._within_walls(pose, vx, vy)
         yaw_rate = max(-cfg.yaw_rate_max, min(cfg.yaw_rate_max, yaw_rate))
         return FollowCommand(vx, vy, yaw_rate, state, self.range, lost, ff)
+
+    def _within_walls(self, pose: Pose, vx: float, vy: float) -> tuple[float, float]:
+        """The body-frame velocity with each direction's speed capped by the map's room that
+        way; capped, the direction up to 60° off that makes the most way along the one asked."""
+        speed = math.hypot(vx, vy)
+        if speed < 1e-6:
+            return vx, vy
+        way = math.atan2(vy, vx)
+
+        def allowed(turn: float) -> float:
+            room = self.room(pose.x, pose.y, math.radians(pose.yaw) + way + turn)
+            return min(speed, max(0.0, room - self.cfg.wall_m) / self.cfg.wall_tau)
+
+        best, most = 0.0, allowed(0.0)
+        if most < speed:
+            for turn in (math.radians(a) for a in (30, -30, 60, -60)):
+                if (s := allowed(turn)) * math.cos(turn) > most:
+                    best, most = turn, s * math.cos(turn)
+            most /= math.cos(best)
+        return most * math.cos(way + best), most * math.sin(way + best)
+
+
+def _length(here, points) -> float:
+    """Metres from ``here`` through ``points`` in order."""
+    return math.dist(here, points[0]) + sum(math.dist(a, b) for a, b in zip(points, points[1:]))
