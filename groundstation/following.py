@@ -23,7 +23,7 @@ from .control.follow import FOLLOWING, SEARCHING, TRAILING, FollowConfig, Person
 from .control.safety import CONTINUE, HOVER, Observed, SafetyConfig
 from .drone import Drone
 from .errors import GroundstationError
-from .maps import CorridorMap, free_distance, free_rectangles
+from .maps import CorridorMap
 from .mission import PROGRESS_EVERY_S, airborne, check_tasks
 from .perception import ObstacleModel, run_on_newest
 from .types import PersonTrack
@@ -112,10 +112,8 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
 
     async def body(distances, tasks, sup, t_takeoff):
         loop = asyncio.get_running_loop()
-        rects = free_rectangles(m)
-        follower = PersonFollower(
-            config, free=lambda x, y: m.is_free(x, y, margin=0.25),
-            room=lambda x, y, a: free_distance(m, x, y, a, 2.0, m.cruise_height, rects))
+        follower = PersonFollower(config, free=lambda x, y: m.is_free(x, y, margin=0.25),
+                                  clearance=m.clearance)
         tm = drone.telemetry
         period = 1.0 / CONTROL_HZ
         next_tick = next_line = loop.time()

@@ -68,14 +68,19 @@ class Corridor:
     def length(self) -> float:
         return math.dist(*self.ends)
 
-    def contains(self, x: float, y: float, margin: float = 0.0) -> bool:
+    def clearance(self, x: float, y: float) -> float:
+        """Metres from (x, y) to this corridor's nearest wall, negative outside (its floor
+        runs half a width past each end, to meet the corridors there)."""
         (x0, y0), (x1, y1) = self.ends
         length = self.length
         ux, uy = ((x1 - x0) / length, (y1 - y0) / length) if length > 0 else (1.0, 0.0)
         along = (x - x0) * ux + (y - y0) * uy
         across = -(x - x0) * uy + (y - y0) * ux
-        half = self.width / 2 - margin
-        return -half <= along <= length + half and abs(across) <= half
+        half = self.width / 2
+        return min(half - abs(across), half + along, length + half - along)
+
+    def contains(self, x: float, y: float, margin: float = 0.0) -> bool:
+        return self.clearance(x, y) >= margin
 
 
 @dataclass(frozen=True)
@@ -84,9 +89,12 @@ class Room:
     center: tuple[float, float]
     size: tuple[float, float]
 
+    def clearance(self, x: float, y: float) -> float:
+        return min(self.size[0] / 2 - abs(x - self.center[0]),
+                   self.size[1] / 2 - abs(y - self.center[1]))
+
     def contains(self, x: float, y: float, margin: float = 0.0) -> bool:
-        return (abs(x - self.center[0]) <= self.size[0] / 2 - margin
-                and abs(y - self.center[1]) <= self.size[1] / 2 - margin)
+        return self.clearance(x, y) >= margin
 
 
 @dataclass(frozen=True)
@@ -143,6 +151,12 @@ class CorridorMap:
         """True where (x, y) is in a corridor or room, at least ``margin`` from its walls."""
         return any(c.contains(x, y, margin) for c in self.corridors) or any(
             r.contains(x, y, margin) for r in self.rooms)
+
+    def clearance(self, x: float, y: float) -> float:
+        """Metres from (x, y) to the nearest wall of the corridor or room it is deepest in
+        (where two meet, the walls of the other count as open: a lower bound), negative
+        outside them all."""
+        return max(f.clearance(x, y) for f in (*self.corridors, *self.rooms))
 
     def bounds(self) -> tuple[float, float, float, float]:
         xs, ys = [], []

@@ -17,10 +17,10 @@ How, and why:
 - Yaw turns the camera onto the person (proportional to the box's bearing).
 - Obstacles: anything in a window nearer than the person is an obstacle; in the danger zone
   forward motion stops and the drone slides away from the nearer side.
-- Walls on the map: the speed in each direction is capped by the map's room that way
-  (``room``), so that the drone stops ``wall_m`` short of a wall in ``wall_tau`` seconds
-  whatever the readings say (a misread side window pushed it into a corridor's wall), and
-  slides along the wall, up to 60° off the way asked, where that is open.
+- Walls on the map: where the velocity asked would take the drone within ``wall_m`` of a
+  wall in ``wall_tau`` seconds (and nearer than it is now), it is turned up to 60° off
+  along the wall, or slowed, or stopped: the readings can be wrong (a misread side window
+  pushed it into a corridor's wall) and the map is not.
 - Backwards (a person walking at the drone) is limited to ``back_max``: the camera does not
   see behind; people step aside for a hovering drone.
 - Lost (no detection for ``lost_after_s``): for ``predict_s``, follow where the person
@@ -70,8 +70,8 @@ class FollowConfig:
     slow: float = 1.0  # m, an obstacle nearer than this (and than the person) slows the drone
     slow_speed: float = 0.3  # m/s
     open_bearing: float = 15.0  # deg: a person seen whole this near the axis opens the way
-    wall_m: float = 0.2  # m kept from the map's walls ...
-    wall_tau: float = 0.5  # ... when stopping in this many seconds
+    wall_m: float = 0.25  # m kept from the map's walls ...
+    wall_tau: float = 0.5  # s ... by where the velocity would take the drone in this time
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,12 +87,12 @@ class FollowCommand:
 
 class PersonFollower:
     """``free(x, y)``: whether a map point is open floor (the corridor map's test, with a
-    margin): trail points a bad range puts inside a wall are not flown to. ``room(x, y,
-    angle)``: metres of open floor from (x, y) along the map-frame angle (rad)."""
+    margin): trail points a bad range puts inside a wall are not flown to. ``clearance(x,
+    y)``: metres from a map point to the nearest wall (``CorridorMap.clearance``)."""
 
-    def __init__(self, config: FollowConfig = FollowConfig(), free=None, room=None):
+    def __init__(self, config: FollowConfig = FollowConfig(), free=None, clearance=None):
         self.cfg = config
-        self.free, self.room = free, room
+        self.free, self.clearance = free, clearance
         self.range: float | None = None
         self.trail: list[tuple[float, float]] = []  # map frame, oldest first; last = the person
         self._last_bearing = 0.0
@@ -271,7 +271,7 @@ class PersonFollower:
         visible = track is not None and lost <= cfg.lost_after_s
         yaw = math.radians(pose.yaw)
         point, length = self._trail_ahead(pose)
-        ff = 0.0
+        ff, walked = 0.0, False
         if visible:
             speed = cfg.range_gain * (length - cfg.distance) if point is not None else 0.0
             walk = self._smoothed_heading(track, yaw)
@@ -306,6 +306,7 @@ class PersonFollower:
                     if point is not None and length > cfg.reached_m else 0.0
             look = None if target is None or math.dist(target, (pose.x, pose.y)) < 0.5 else \
                 -wrap(math.atan2(target[1] - pose.y, target[0] - pose.x) - yaw)
+            walked = point is not None and point in self.trail  # where they walked
             if point is not None and speed > 0:
                 state = TRAILING  # on to where they were last seen
                 bearing = -wrap(math.atan2(point[1] - pose.y, point[0] - pose.x) - yaw)
@@ -342,8 +343,9 @@ class PersonFollower:
             # The person seen whole near the middle of the picture: the way straight to them
             # is open (they would be hidden otherwise), so a nearer reading in the centre
             # window is its edges (the walls of a narrow corridor) or a misreading, and does
-            # not slow the drone that flies at them; it still stops it in the danger zone.
-            way_open = visible and track.seen and track.range_m is not None and \
+            # not slow the drone that flies at them; nor on the way to a point of the trail,
+            # which they walked a moment ago. It still stops the drone in the danger zone.
+            way_open = walked or visible and track.seen and track.range_m is not None and \
                 abs(track.bearing) < math.radians(cfg.open_bearing)
             if centre < person_near:  # something between the drone and the person
                 if centre < cfg.danger:
@@ -354,30 +356,29 @@ class PersonFollower:
                 vy -= cfg.side_push
             if right < cfg.danger and right < person_near:
                 vy += cfg.side_push
-        if self.room is not None:
+        if self.clearance is not None:
             vx, vy = self._within_walls(pose, vx, vy)
         yaw_rate = max(-cfg.yaw_rate_max, min(cfg.yaw_rate_max, yaw_rate))
         return FollowCommand(vx, vy, yaw_rate, state, self.range, lost, ff)
 
     def _within_walls(self, pose: Pose, vx: float, vy: float) -> tuple[float, float]:
-        """The body-frame velocity with each direction's speed capped by the map's room that
-        way; capped, the direction up to 60° off that makes the most way along the one asked."""
+        """The body-frame velocity, turned, slowed or stopped where it would take the drone
+        within ``wall_m`` of a map wall in ``wall_tau`` s, nearer than it is now."""
         speed = math.hypot(vx, vy)
         if speed < 1e-6:
             return vx, vy
+        cfg, here = self.cfg, self.clearance(pose.x, pose.y)
         way = math.atan2(vy, vx)
-
-        def allowed(turn: float) -> float:
-            room = self.room(pose.x, pose.y, math.radians(pose.yaw) + way + turn)
-            return min(speed, max(0.0, room - self.cfg.wall_m) / self.cfg.wall_tau)
-
-        best, most = 0.0, allowed(0.0)
-        if most < speed:
-            for turn in (math.radians(a) for a in (30, -30, 60, -60)):
-                if (s := allowed(turn)) * math.cos(turn) > most:
-                    best, most = turn, s * math.cos(turn)
-            most /= math.cos(best)
-        return most * math.cos(way + best), most * math.sin(way + best)
+        yaw = math.radians(pose.yaw)
+        for scale in (1.0, 0.5, 0.25):
+            for turn in (0, 30, -30, 60, -60):
+                a = way + math.radians(turn)
+                d = scale * speed * cfg.wall_tau
+                room = self.clearance(pose.x + d * math.cos(yaw + a), pose.y + d * math.sin(yaw + a))
+                if room >= min(cfg.wall_m, here):
+                    s = scale * speed
+                    return s * math.cos(a), s * math.sin(a)
+        return 0.0, 0.0
 
 
 def _length(here, points) -> float:
