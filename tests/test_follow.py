@@ -189,8 +189,8 @@ def test_follower_looks_round_the_corner_a_person_walked_round():
     # There, 3.5 s after the last sighting: on after where they should be, round the corner
     # (left, north), the camera turning that way.
     assert cmd.state == TRAILING and cmd.vy > 0.3 and cmd.yaw_rate > 0
-    # Past predict_s (4 s): no guess is trusted; hover at the last sighting and search.
-    cmd = f.step(_pose(x=last[0], y=last[1], t=7.0), None, None, 7.0)
+    # Past predict_s (6 s): no guess is trusted; hover at the last sighting and search.
+    cmd = f.step(_pose(x=last[0], y=last[1], t=9.0), None, None, 9.0)
     assert cmd.state == SEARCHING and cmd.vx == cmd.vy == 0.0 and cmd.yaw_rate != 0
     straight = PersonFollower(free=lambda x, y: -1 <= y <= 1 and -1 <= x <= 60)
     for k in range(6):

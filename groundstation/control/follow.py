@@ -63,8 +63,8 @@ class FollowConfig:
     land_after_s: float = 15.0  # s without a detection: land
     search_rate: float = 40.0  # deg/s
     acquire_s: float = 5.0  # s looking straight ahead for a person not seen yet, before searching
-    predict_s: float = 4.0  # s after the last sighting the camera looks where they should be
-    predict_max_m: float = 6.0  # m the prediction walks on, at most
+    predict_s: float = 6.0  # s after the last sighting the camera looks where they should be
+    predict_max_m: float = 8.0  # m the prediction walks on, at most
     danger: float = 0.5  # m, a window this near (and nearer than the person) stops forward motion
     side_push: float = 0.4  # m/s away from a near side
     slow: float = 1.0  # m, an obstacle nearer than this (and than the person) slows the drone
