@@ -296,9 +296,10 @@ def _kalman(box, t: float) -> cv2.KalmanFilter:
 
 class PersonTracker:
     """Keeps identities of the people in view; ``target`` is the one being followed: the
-    first confirmed track (the nearest), kept while it lives and still looks like them; then
-    the confirmed track that looks most like them (about where and about as tall as they
-    were last seen, for the first ``retarget_any_s``).
+    nearest of the first tracks seen ``acquire_hits`` times, kept while it lives and still
+    looks like them; then the confirmed track that looks most like them (about where and
+    about as tall as they were last seen, for the first ``retarget_any_s``); after
+    ``forget_look_s`` without them, the nearest.
 
     With the frames given to ``update`` the colours take part (module docstring): a
     detection goes to a track only if it looks like it (``look_gate``), and the target track
@@ -329,6 +330,8 @@ class PersonTracker:
         self._not_target: dict[int, float] = {}  # tracks found to be someone else → when
         self.not_target_s = 1.5  # s before such a track may be taken for them again
         self.retarget_any_s = 3.0  # s after losing the target when anyone like them will do
+        self.forget_look_s = 6.0  # s after losing the target when the nearest will do
+        self.acquire_hits = 5  # sightings of the first target (a false alarm rarely lasts)
 
     def update(self, t: float, detections: list[Detection], image: np.ndarray | None = None
                ) -> list[Track]:
@@ -404,6 +407,12 @@ class PersonTracker:
         if not live:
             return
         last, lost = self._target_last, self._t - self._target_t
+        if last is None:
+            live = {i: c for i, c in live.items() if c.hits >= self.acquire_hits}
+            if not live:
+                return
+        elif lost > self.forget_look_s:
+            self.target_look = None  # whoever they were, they are gone
         if self.target_look is not None:
             # The followed person again: whoever looks most like them, if anyone does.
             gate = self.same_look if lost <= self.retarget_any_s else self.same_look + 0.1
