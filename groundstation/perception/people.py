@@ -231,13 +231,14 @@ LOOK_BINS = (8, 2, 2)  # hue, saturation, value: coarse, for boxes of a few hund
 def appearance(image: np.ndarray, box) -> np.ndarray | None:
     """A person's colours: normalised hue × saturation × value histograms of the torso and
     of the legs, each over the middle half of the box's width (the body, not the corridor
-    beside it). None for boxes too small to say."""
+    beside it). None for boxes too small to say, or cut by the picture's edge (where the
+    torso and legs are in the box is then not known)."""
     H, W = image.shape[:2]
     x0, y0, x1, y1 = box
     w, h = x1 - x0, y1 - y0
     cx = (x0 + x1) / 2
     xa, xb = int(max(0, cx - w / 4)), int(min(W, cx + w / 4 + 1))
-    if w < 6 or h < 16 or xb - xa < 2:
+    if w < 6 or h < 16 or xb - xa < 2 or x0 <= 1 or y0 <= 1 or x1 >= W - 1 or y1 >= H - 1:
         return None
     parts = []
     for top, bottom in ((0.2, 0.5), (0.55, 0.85)):  # torso, legs (fractions of the height)
@@ -330,7 +331,7 @@ class PersonTracker:
         self._not_target: dict[int, float] = {}  # tracks found to be someone else → when
         self.not_target_s = 1.5  # s before such a track may be taken for them again
         self.retarget_any_s = 3.0  # s after losing the target when anyone like them will do
-        self.forget_look_s = 6.0  # s after losing the target when the nearest will do
+        self.forget_look_s = 10.0  # s after losing the target when the nearest will do
         self.acquire_hits = 5  # sightings of the first target (a false alarm rarely lasts)
 
     def update(self, t: float, detections: list[Detection], image: np.ndarray | None = None
