@@ -276,6 +276,7 @@ class Track:
     crops: list = field(default_factory=list)  # (t, crop) while ``keep_crops``
     look: np.ndarray | None = None  # colours, averaged over clear sightings
     seen_look: np.ndarray | None = None  # colours at the last clear sighting
+    jump: float = 0.0  # how far those were from the average before it
 
     def predicted(self) -> tuple[float, float, float, float]:
         cx, cy, w, h = (float(v) for v in self.kf.statePost[:4, 0])
@@ -297,7 +298,7 @@ def _kalman(box, t: float) -> cv2.KalmanFilter:
 
 class PersonTracker:
     """Keeps identities of the people in view; ``target`` is the one being followed: the
-    nearest of the first tracks seen ``acquire_hits`` times, kept while it lives and still
+    nearest confirmed track once one has been seen ``acquire_hits`` times, kept while it lives and still
     looks like them; then the confirmed track that looks most like them (about where and
     about as tall as they were last seen, for the first ``retarget_any_s``); after
     ``forget_look_s`` without them, the nearest.
@@ -369,7 +370,11 @@ class PersonTracker:
             tr.t_seen, tr.hits, tr.box = t, tr.hits + 1, box
             tr.seen_look = looks[c]
             if looks[c] is not None:
-                tr.look = looks[c] if tr.look is None else 0.8 * tr.look + 0.2 * looks[c]
+                tr.jump = 0.0 if tr.look is None else look_distance(tr.look, looks[c])
+                if tr.look is None:
+                    tr.look = looks[c]
+                elif tr.jump <= self.unlike_look:  # a sudden change is not learnt at once
+                    tr.look = 0.8 * tr.look + 0.2 * looks[c]
         for c, d in enumerate(detections):
             if c not in matched:
                 self.tracks.append(Track(self._next, _kalman(d.box, t), t, 1, d.box,
@@ -393,12 +398,15 @@ class PersonTracker:
             if self.target_look is None:
                 self.target_look = tr.seen_look
             else:
+                # A passer-by taking the box over changes its colours at once, and away from
+                # the followed person's; light and view change them slowly, and are learnt.
                 d = look_distance(self.target_look, tr.seen_look)
-                self._unlike = self._unlike + 1 if d > self.unlike_look else 0
+                abrupt = tr.jump > self.unlike_look and d > self.unlike_look
+                self._unlike = self._unlike + 1 if abrupt else 0
                 if self._unlike >= self.switched_after:  # someone else has this box now
                     self._not_target[tr.id] = self._t
                     self.target_id, tr = None, None
-                elif d <= self.learn_look:
+                elif tr.jump <= self.learn_look:
                     self.target_look = 0.9 * self.target_look + 0.1 * tr.seen_look
         if tr is not None:
             self._target_last = tr.box
@@ -408,9 +416,8 @@ class PersonTracker:
         if not live:
             return
         last, lost = self._target_last, self._t - self._target_t
-        if last is None:
-            live = {i: c for i, c in live.items() if c.hits >= self.acquire_hits}
-            if not live:
+        if last is None:  # the first: the nearest, once someone has been seen a while
+            if all(c.hits < self.acquire_hits for c in live.values()):
                 return
         elif lost > self.forget_look_s:
             self.target_look = None  # whoever they were, they are gone
@@ -421,9 +428,11 @@ class PersonTracker:
                     if c.look is not None}
             like = {i: d for i, d in like.items() if d <= gate}
             if lost <= self.retarget_any_s and last is not None:
+                # About as tall as they were, unless the colours leave no doubt (the last box
+                # may have been a passer-by's, or cut by the picture's edge).
                 h = last[3] - last[1]
-                like = {i: d for i, d in like.items()
-                        if 0.6 * h <= live[i].box[3] - live[i].box[1] <= 1.6 * h}
+                like = {i: d for i, d in like.items() if d <= self.learn_look or
+                        0.6 * h <= live[i].box[3] - live[i].box[1] <= 1.6 * h}
             if not like:
                 return
             pick = live[min(like, key=like.get)]
