@@ -103,6 +103,52 @@ def test_tracker_drops_a_track_after_max_age_and_retargets():
     assert tr.target.id == 2
 
 
+def _frame(people, shape=(160, 256)):
+    """A grey BGR frame with box-shaped people: (box, shirt BGR, trousers BGR) each."""
+    image = np.full((*shape, 3), 128, np.uint8)
+    for (x0, y0, x1, y1), shirt, trousers in people:
+        mid = int(y0 + 0.52 * (y1 - y0))
+        image[int(y0):mid, int(x0):int(x1)] = shirt
+        image[mid:int(y1), int(x0):int(x1)] = trousers
+    return image
+
+
+def test_tracker_keeps_the_followed_person_apart_from_a_passer_by_by_their_colours():
+    """The followed person (red shirt, blue trousers) stands still; a passer-by (green,
+    yellow) steps in front, where the boxes alone hand them the followed person's track, and
+    walks on while the followed person shows again. With the frames the colours keep the
+    followed person followed; without them the passer-by is."""
+    red, blue, green, yellow = (30, 30, 200), (180, 60, 30), (40, 190, 40), (30, 210, 230)
+    here, beside = _box(100), _box(170)
+
+    def run(with_colours):
+        tr = PersonTracker()
+        steps = [[(here, red, blue)]] * 10 + [[(here, green, yellow)]] * 4
+        for k in range(1, 11):  # the passer-by walks on; the followed person shows again
+            steps.append([(_box(100 + 7 * k), green, yellow)] + ([(here, red, blue)] if k >= 5 else []))
+        for k, people in enumerate(steps):
+            image = _frame(people)
+            tr.update(k / 15, [Detection(box, 1.0) for box, _, _ in people],
+                      image if with_colours else None)
+        return tr.target
+
+    followed = run(with_colours=True)
+    assert followed is not None and followed.box == pytest.approx(here)
+    assert run(with_colours=False).box == pytest.approx(beside)  # 100 + 7 · 10
+
+
+def test_colours_say_same_or_other_and_skip_cut_boxes():
+    from groundstation.perception.people import appearance, look_distance
+    a = _frame([(_box(100), (30, 30, 200), (180, 60, 30))])
+    b = _frame([(_box(100), (40, 190, 40), (30, 210, 230))])
+    darker = (a.astype(np.float32) * 0.85).astype(np.uint8)
+    la, lb, ld = (appearance(im, _box(100)) for im in (a, b, darker))
+    assert look_distance(la, la) == pytest.approx(0.0, abs=1e-6)
+    assert look_distance(la, ld) < 0.35 < 0.7 < look_distance(la, lb)
+    assert appearance(a, (100, 0, 130, 120)) is None  # cut by the top of the picture
+    assert appearance(a, (100, 40, 103, 60)) is None  # too small to say
+
+
 # ------------------------------------------------------------------ the follower
 def _pose(x=0.0, y=0.0, yaw=0.0, t=0.0):
     return Pose(t, x, y, 1.0, yaw, 0.0, 0.0, 0)
@@ -199,6 +245,40 @@ def test_follower_looks_round_the_corner_a_person_walked_round():
     last = straight.trail[-1]
     assert x - last[0] == pytest.approx(2.0 * straight.walking_speed(), abs=0.25)
     assert abs(y - last[1]) < 0.3
+
+
+def _l_corridor(x, y):
+    """East along y = 0 (1.2 m wide) to x = 5, then north (x 4.4–5.6)."""
+    return (-0.6 <= y <= 0.6 and -1 <= x <= 5.6) or (4.4 <= x <= 5.6 and -0.6 <= y <= 10)
+
+
+def test_follower_flies_straight_to_the_farthest_trail_point_in_a_clear_line():
+    f = PersonFollower(free=_l_corridor)
+    f.trail = [(3.0, 0.0), (4.0, 0.0), (5.0, 0.0), (5.0, 1.0), (5.0, 2.0), (5.0, 3.0)]
+    point, length = f._trail_ahead(_pose(x=2.0))
+    assert point == (5.0, 0.0)  # the corner: the wall hides what is beyond
+    assert length == pytest.approx(3.0 + 3.0)
+    point, _ = f._trail_ahead(_pose(x=4.9, y=0.2))  # at the corner, slightly past it
+    assert point == (5.0, 3.0)  # round it, not back to the points it has passed
+    assert f.trail == [(5.0, 3.0)]
+    no_map = PersonFollower()  # without a map, point by point
+    no_map.trail = [(3.0, 0.0), (4.0, 0.0), (5.0, 0.0)]
+    assert no_map._trail_ahead(_pose(x=2.0))[0] == (3.0, 0.0)
+
+
+def test_follower_does_not_fly_into_a_wall_a_misread_window_pushes_it_to():
+    """1.2 m corridor along x; the drone 0.45 m left of its axis (0.15 m from the wall);
+    the right window misreads near, which pushes the drone left, into the wall."""
+    def clearance(x, y):
+        return 0.6 - abs(y)
+
+    misread = WindowDistances(0.0, 2.0, 2.0, 0.3)
+    for follower in (PersonFollower(clearance=clearance), PersonFollower()):
+        follower.step(_pose(y=0.45), _track(0.0, 3.0, 0.0), misread, 0.0)
+    guarded, unguarded = (f.step(_pose(y=0.45, t=0.05), _track(0.05, 3.0, 0.0), misread, 0.05)
+                          for f in (PersonFollower(clearance=clearance), PersonFollower()))
+    assert unguarded.vy > 0.2  # the push, left, toward the wall
+    assert guarded.vy <= 1e-9 and guarded.vx > 0.3  # not toward the wall; on along the corridor
 
 
 # ------------------------------------------------------------------ dry runs

@@ -213,3 +213,18 @@ def test_generated_halls_have_the_widths_asked_for(tmp_path):
     assert load_map(tmp_path / "h.yaml").corridors[0].width >= 4.0
     assert cli.main(["map", "generate", "--out", str(tmp_path / "x.yaml"), "--widths", "5", "3"]) == 2
     assert not (tmp_path / "x.yaml").exists()
+
+
+def test_clearance_is_the_distance_to_the_nearest_wall_and_agrees_with_is_free():
+    import numpy as np
+    m = load_map("lab.yaml")
+    c = m.corridors[0]
+    (x0, y0), (x1, y1) = c.ends
+    mid = ((x0 + x1) / 2, (y0 + y1) / 2)
+    assert m.clearance(*mid) == pytest.approx(c.width / 2, abs=1e-6) or \
+        m.clearance(*mid) > c.width / 2  # deeper in a room or a crossing corridor
+    rng = np.random.default_rng(0)
+    lo_x, lo_y, hi_x, hi_y = m.bounds()
+    for x, y in zip(rng.uniform(lo_x, hi_x, 300), rng.uniform(lo_y, hi_y, 300)):
+        for margin in (0.0, 0.25):
+            assert m.is_free(x, y, margin) == (m.clearance(x, y) >= margin)

@@ -245,7 +245,7 @@ def appearance(image: np.ndarray, box) -> np.ndarray | None:
         ya, yb = int(max(0, y0 + top * h)), int(min(H, y0 + bottom * h + 1))
         if yb - ya < 2:
             return None
-        hsv = cv2.cvtColor(np.ascontiguousarray(image[ya:yb, xa:xb]), cv2.COLOR_RGB2HSV)
+        hsv = cv2.cvtColor(np.ascontiguousarray(image[ya:yb, xa:xb]), cv2.COLOR_BGR2HSV)
         hist = cv2.calcHist([hsv], [0, 1, 2], None, list(LOOK_BINS), [0, 180, 0, 256, 0, 256])
         parts.append(cv2.normalize(hist, None, 1, 0, cv2.NORM_L1).ravel())
     return np.stack(parts).astype(np.float32)
