@@ -137,6 +137,22 @@ def test_tracker_keeps_the_followed_person_apart_from_a_passer_by_by_their_colou
     assert run(with_colours=False).box == pytest.approx(beside)  # 100 + 7 · 10
 
 
+def test_the_tracker_gets_one_box_of_a_near_person_the_detector_boxed_twice():
+    from groundstation.perception.people import PersonDetector, PersonPerception
+    from groundstation.types import Frame
+
+    class Twice(PersonDetector):
+        def __call__(self, image):
+            return [Detection((100, 10, 160, 160), 0.9), Detection((104, 0, 158, 156), 0.7),
+                    Detection((200, 40, 230, 130), 0.8)]  # and someone else
+
+    people = PersonPerception(Twice(), None, 128.0)
+    for k in range(6):
+        people(Frame(k / 15, _frame([]), k, "test"))
+    assert sorted(tr.box for tr in people.tracker.tracks) == [(100, 10, 160, 160),
+                                                               (200, 40, 230, 130)]
+
+
 def test_colours_say_same_or_other_and_skip_cut_boxes():
     from groundstation.perception.people import appearance, look_distance
     a = _frame([(_box(100), (30, 30, 200), (180, 60, 30))])

@@ -131,11 +131,8 @@ class LearnedDetector(PersonDetector):
         if (w, h) != (WIDTH, HEIGHT):
             image = cv2.resize(image, (WIDTH, HEIGHT), interpolation=cv2.INTER_AREA)
         out = self._run(np.ascontiguousarray(image))[0]
-        found = decode(out, self.threshold, scale=(w / WIDTH, h / HEIGHT))
-        # A person near enough to fill the frame raises several peaks of the centre heat map,
-        # each with its own box of them: one is kept (CenterNet's "no NMS" holds for objects
-        # a few cells wide).
-        return _nms([b for b, _ in found], [s for _, s in found], self.threshold, overlap=0.5)
+        return [Detection(box, score) for box, score in
+                decode(out, self.threshold, scale=(w / WIDTH, h / HEIGHT))]
 
 
 def make_detector(name: str) -> PersonDetector:
@@ -486,6 +483,12 @@ class PersonPerception:
         image = frame.image
         dets = self.detector(image, frame.people) if isinstance(self.detector, OracleDetector) \
             else self.detector(image)
+        # A person near enough to fill the frame raises several peaks of the learned
+        # detector's heat map, each with its box: the tracker gets one (CenterNet's "no NMS"
+        # holds for objects a few cells wide). The missions' obstacle fusion keeps them all:
+        # there the extra boxes widen the windows a near person (or a box read as one) covers,
+        # and with one box a person 100 missions fell from 95 to 89 (`docs/NOTES.md`).
+        dets = _nms([d.box for d in dets], [d.score for d in dets], 0.0, overlap=0.5)
         self.tracker.update(frame.t, dets, image)
         tr = self.tracker.target
         if tr is None:
