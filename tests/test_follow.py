@@ -125,7 +125,8 @@ def test_tracker_keeps_the_followed_person_apart_from_a_passer_by_by_their_colou
         tr = PersonTracker()
         steps = [[(here, red, blue)]] * 10 + [[(here, green, yellow)]] * 4
         for k in range(1, 11):  # the passer-by walks on; the followed person shows again
-            steps.append([(_box(100 + 7 * k), green, yellow)] + ([(here, red, blue)] if k >= 5 else []))
+            steps.append([(_box(100 + 7 * k), green, yellow)] +
+                         ([(here, red, blue)] if k >= 5 else []))
         for k, people in enumerate(steps):
             image = _frame(people)
             tr.update(k / 15, [Detection(box, 1.0) for box, _, _ in people],

@@ -247,10 +247,9 @@ class PersonFollower:
             return None, 0.0
         return self.trail[0], _length(here, self.trail)
 
-    def _phantom(self, pose: Pose, lost: float):
-        """Lost, within ``predict_s``: the way to where the person should be now — the trail,
-        then their predicted walk up to that point — as (next point, length), or None."""
-        target = self.predicted(lost) if lost < self.cfg.predict_s else None
+    def _phantom(self, pose: Pose, target: tuple[float, float] | None):
+        """The way to ``target``, where the lost person should be now (``predicted``): the
+        trail, then their predicted walk up to it; as (next point, length), or None."""
         if target is None or len(self._path) < 2:
             return None
         route = self.trail + self._path[1:self._path.index(target) + 1]
@@ -292,7 +291,7 @@ class PersonFollower:
             state = FOLLOWING
         else:
             target = self.predicted(lost) if lost < cfg.predict_s else None
-            phantom = self._phantom(pose, lost)
+            phantom = self._phantom(pose, target)
             if phantom is not None:
                 # Following where they should be, as if seen: at the set distance and their pace.
                 point, length = phantom
@@ -374,8 +373,8 @@ class PersonFollower:
             for turn in (0, 30, -30, 60, -60):
                 a = way + math.radians(turn)
                 d = scale * speed * cfg.wall_tau
-                room = self.clearance(pose.x + d * math.cos(yaw + a), pose.y + d * math.sin(yaw + a))
-                if room >= min(cfg.wall_m, here):
+                ahead = (pose.x + d * math.cos(yaw + a), pose.y + d * math.sin(yaw + a))
+                if self.clearance(*ahead) >= min(cfg.wall_m, here):
                     s = scale * speed
                     return s * math.cos(a), s * math.sin(a)
         return 0.0, 0.0

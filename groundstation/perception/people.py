@@ -295,15 +295,16 @@ def _kalman(box, t: float) -> cv2.KalmanFilter:
 
 class PersonTracker:
     """Keeps identities of the people in view; ``target`` is the one being followed: the
-    nearest confirmed track once one has been seen ``acquire_hits`` times, kept while it lives and still
-    looks like them; then the confirmed track that looks most like them (about where and
-    about as tall as they were last seen, for the first ``retarget_any_s``); after
+    nearest confirmed track once any has been seen ``acquire_hits`` times, kept while it
+    lives and still looks like them; then the confirmed track that looks most like them
+    (about as tall as they were last seen, for the first ``retarget_any_s``); after
     ``forget_look_s`` without them, the nearest.
 
     With the frames given to ``update`` the colours take part (module docstring): a
     detection goes to a track only if it looks like it (``look_gate``), and the target track
-    is taken for someone else after ``switched_after`` clear sightings in a row that do not
-    look like the followed person (a passer-by who took the box over).
+    is taken for someone else after ``switched_after`` clear sightings in a row whose colours
+    changed at once and do not look like the followed person (a passer-by who took the box
+    over).
 
     The thresholds are distances to the followed person's colours (``look_distance``,
     averaged over their clear sightings), from simulated walks: the same person 90 % ≤ 0.37
@@ -315,8 +316,9 @@ class PersonTracker:
         self.confirm, self.max_age_s, self.min_iou = confirm, max_age_s, min_iou
         self.keep_crops = keep_crops
         self.look_gate = look_gate  # a detection this unlike a track is not theirs
-        self.learn_look = learn_look  # sightings this like the followed person teach their look
-        self.unlike_look = unlike_look  # … and this unlike them count towards a switch
+        self.learn_look = learn_look  # a sighting this near its track's average teaches the
+        # followed person's colours (and this near them re-acquires them whatever the size)
+        self.unlike_look = unlike_look  # this far from both counts towards a switch
         self.same_look, self.switched_after = same_look, switched_after
         self.tracks: list[Track] = []
         self._next = 1
