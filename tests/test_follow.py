@@ -290,8 +290,6 @@ def test_follower_does_not_fly_into_a_wall_a_misread_window_pushes_it_to():
         return 0.6 - abs(y)
 
     misread = WindowDistances(0.0, 2.0, 2.0, 0.3)
-    for follower in (PersonFollower(clearance=clearance), PersonFollower()):
-        follower.step(_pose(y=0.45), _track(0.0, 3.0, 0.0), misread, 0.0)
     guarded, unguarded = (f.step(_pose(y=0.45, t=0.05), _track(0.05, 3.0, 0.0), misread, 0.05)
                           for f in (PersonFollower(clearance=clearance), PersonFollower()))
     assert unguarded.vy > 0.2  # the push, left, toward the wall

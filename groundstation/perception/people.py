@@ -422,7 +422,8 @@ class PersonTracker:
             self.target_look = None  # whoever they were, they are gone
         if self.target_look is not None:
             # The followed person again: whoever looks most like them, if anyone does.
-            gate = self.same_look if lost <= self.retarget_any_s else self.same_look + 0.1
+            # Later, the light where they are may have changed: a looser match.
+            gate = self.same_look + (0.0 if lost <= self.retarget_any_s else 0.1)
             like = {i: look_distance(self.target_look, c.look) for i, c in live.items()
                     if c.look is not None}
             like = {i: d for i, d in like.items() if d <= gate}
