@@ -166,6 +166,22 @@ def test_people_walk_their_path_with_swinging_limbs_and_make_way():
     assert w.people_states()[0][0] > 4.2 or w.walkers[0].waited == 0  # and went on
 
 
+def test_people_pass_each_other_side_by_side_not_through():
+    face_to_face = [([1, 0], [9, 0]), ([9, 0], [1, 0])], (1.0, 1.0)
+    overtaking = [([1, 0], [9, 0]), ([1, 0], [9, 0])], (1.2, 0.6)
+    for paths, speeds in (face_to_face, overtaking):
+        w = MapWorld(corridor(people=[list(p) for p in paths]), seed=0)
+        for walker, v, start in zip(w.walkers, speeds, (0.0, 2.0)):
+            walker.speed, walker.travelled = v, start
+        least = math.inf
+        for k in range(1, 250):  # 5 s: they meet (or catch up) and go on
+            w.advance_to(k * 0.02)
+            (ax, ay, _), (bx, by, _) = w.people_states()
+            least = min(least, math.hypot(ax - bx, ay - by))
+        assert least > 0.45, paths  # shoulders apart (they met on one line)
+        assert w.people_states()[0][0] > 5.5  # and nobody stopped for it
+
+
 def test_face_and_back_of_a_person_look_different():
     w = MapWorld(corridor(people=[[[4, 0], [4.001, 0]]]), seed=5)
     w.walkers[0].speed = 0.0

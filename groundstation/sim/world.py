@@ -37,6 +37,10 @@ NO_HIT = math.inf
 YIELD_AHEAD, YIELD_ASIDE, STEP_ASIDE, SIDESTEP_SPEED = 3.0, 0.9, 0.55, 0.5
 WAIT_AHEAD, WAIT_ASIDE = 1.2, 0.55
 KEEP_ASIDE_NEAR = 1.5  # m: a person stays off their path while the drone is this close
+# People pass each other as people do: someone within PASS_AHEAD ahead and PASS_ASIDE across
+# makes a walker step up to PASS_STEP off their path, away from them (keeping right when
+# face to face). Without it two walkers met in one spot and one box hid both.
+PASS_AHEAD, PASS_ASIDE, PASS_STEP = 2.0, 0.6, 0.5
 PATIENCE_S = 4.0  # s a person waits for the drone before turning back
 NEAR_CLIP_M, FAR_CLIP_M = 0.01, 60.0  # the camera's clipping planes, metres from it
 MAX_LIGHTS = 6  # lamps lit per rendered frame, the nearest to the camera
@@ -301,13 +305,17 @@ class MapWorld:
             self._people_t = t
             dt = max(dt, 0.0) if math.isfinite(dt) else 0.0
             d = self.data
-            for w, mocap, joints in zip(self.walkers, self._walker_mocap, self._walker_joints):
+            stood = [w.where()[:2] for w in self.walkers]  # before anyone moves this step
+            for k, (w, mocap, joints) in enumerate(zip(self.walkers, self._walker_mocap,
+                                                       self._walker_joints)):
                 x, y, heading, _ = w.at(w.travelled)
                 along, aside = self._drone_relative(x, y, heading)
                 rel = aside - w.aside
                 target = w.aside if math.hypot(along, rel) < KEEP_ASIDE_NEAR else 0.0
                 if 0.0 < along < YIELD_AHEAD and abs(rel) < YIELD_ASIDE:
                     target = STEP_ASIDE if rel < 0 else -STEP_ASIDE  # away from the drone
+                else:
+                    target = self._passing(k, stood, x, y, heading, w.aside, target)
                 nx, ny = -math.sin(heading), math.cos(heading)
                 step = max(-SIDESTEP_SPEED * dt, min(SIDESTEP_SPEED * dt, target - w.aside))
                 new = w.aside + step
@@ -329,6 +337,23 @@ class MapWorld:
                 d.mocap_quat[mocap] = _quat_from_euler(heading)
                 for name, angle in w.joint_angles(phase).items():
                     d.qpos[joints[name]] = angle
+
+    def _passing(self, k: int, stood, x: float, y: float, heading: float, aside: float,
+                 target: float) -> float:
+        """Where off their path walker ``k`` (on it at ``x``, ``y``, ``aside`` off it) steps
+        to pass the nearest other person ahead of them (``stood``: where everyone is);
+        ``target`` if nobody is in the way."""
+        c, s_ = math.cos(heading), math.sin(heading)
+        nearest = PASS_AHEAD
+        for j, (ox, oy) in enumerate(stood):
+            if j == k:
+                continue
+            dx, dy = ox - x, oy - y
+            along, rel = dx * c + dy * s_, -dx * s_ + dy * c - aside
+            if 0.0 < along < nearest and abs(rel) < PASS_ASIDE:
+                nearest = along
+                target = PASS_STEP if rel < 0 else -PASS_STEP
+        return target
 
     def drone_starts_at(self, x: float, y: float, z: float = 0.0, clear_m: float = 2.0) -> None:
         """The drone is here from the start: people yield to it from the first instant, and
