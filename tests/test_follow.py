@@ -220,6 +220,23 @@ def test_follower_backs_off_slowly_and_stops_for_an_obstacle_before_the_person()
     assert cmd.vx <= 0.0 and cmd.vy > 0  # stops, slides left
 
 
+def test_a_person_seen_whole_ahead_keeps_the_way_open_through_a_missed_detection():
+    # A narrow corridor's walls read 0.8 m in the centre window, the person 4 m ahead.
+    def near(t):
+        return WindowDistances(t, 1.5, 0.8, 1.5)
+
+    vx = {}
+    for bearing in (0.0, 0.4):  # on the axis, and 23° off it (nothing says the way is open)
+        f = PersonFollower()
+        for k in range(5):  # walking away, seen whole
+            t = k * 0.1
+            f.step(_pose(t=t), _track(t, 4.0 + 0.1 * k, bearing), near(t), t)
+        vx[bearing] = f.step(_pose(t=0.5), _track(0.5, None, bearing, seen=False), near(0.5),
+                             0.5).vx
+    assert vx[0.0] > 1.0  # no creeping: they were in plain view a moment ago
+    assert vx[0.4] <= 0.3 + 1e-9
+
+
 def test_follower_trails_then_searches_when_the_person_is_lost():
     f = PersonFollower()
     f.step(_pose(), _track(0.0, 3.0, -0.2), None, 0.0)  # last seen ahead, a little left

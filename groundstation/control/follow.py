@@ -105,6 +105,7 @@ class PersonFollower:
         self._heading_xy: tuple[float, float] | None = None
         self._heading_t: float | None = None
         self._start: float | None = None
+        self._open_t = -math.inf  # when the person was last seen whole near the axis
 
     # ------------------------------------------------------------ what was seen
     def _observe(self, pose: Pose, tr: PersonTrack) -> None:
@@ -344,8 +345,13 @@ class PersonFollower:
             # window is its edges (the walls of a narrow corridor) or a misreading, and does
             # not slow the drone that flies at them; nor on the way to a point of the trail,
             # which they walked a moment ago. It still stops the drone in the danger zone.
-            way_open = walked or visible and track.seen and track.range_m is not None and \
-                abs(track.bearing) < math.radians(cfg.open_bearing)
+            # The detector misses a far person in every other frame or so: the last such
+            # sighting holds the way open for ``lost_after_s`` (ring walk 5 crept at 0.3 m/s
+            # behind a person 4 m ahead on alternate frames, and lost them at the corner).
+            if visible and track.seen and track.range_m is not None and \
+                    abs(track.bearing) < math.radians(cfg.open_bearing):
+                self._open_t = now
+            way_open = walked or visible and now - self._open_t <= cfg.lost_after_s
             if centre < person_near:  # something between the drone and the person
                 if centre < cfg.danger:
                     vx = min(vx, 0.0)
