@@ -83,6 +83,14 @@ def test_a_close_side_does_not_push_the_drone_back_into_what_it_avoids():
     for k in range(10, 15):
         c.step(pose(5.0, held), seen(0.25, 0.9, 0.6, k * 0.1), k * 0.1)
     assert c.offset == pytest.approx(held)
+    # Held on the way there (half-way to the offset): it stays where it is, not carried on
+    # toward the close side by the offset it was moving to (mission 76, 1-based).
+    c = controller()
+    for k in range(10):
+        c.step(pose(5.0, 0.0), seen(1.5, 0.9, 0.6, k * 0.1), k * 0.1)
+    cmd = c.step(pose(5.0, c.offset / 2), seen(0.25, 0.9, 0.6, 1.0), 1.0)
+    assert cmd.decision.side == 0.0 and abs(cmd.vy) < 1e-9
+    assert c.offset == pytest.approx(cmd.progress.cross)
 
 
 def test_stale_or_missing_view_means_no_forward_motion():
@@ -461,6 +469,40 @@ def test_two_people_side_by_side_are_both_remembered():
     # The same person seen again a little further on moves; the other stays.
     mem.see(replace(d, t=0.1, people_at=((1.05, math.radians(20)),)), pose(0.0, 0.0, t=0.1))
     assert len(mem.people) == 2 and max(p.t for p in mem.people) == 0.1
+
+
+def test_what_a_side_window_read_near_is_kept_out_of_once_beside_the_drone():
+    from groundstation.control.side_memory import SideMemory
+    def flying(x, y, t):  # on along +x at 0.5 m/s
+        return Pose(t, x, y, 1.0, 0.0, 0.5, 0.0, 0)
+
+    mem = SideMemory(_hall(), 1.0)  # walls at y = ±1
+    # Flying +x along the middle: the right window reads 0.6 m (the wall there is ≥ 1 m
+    # away along every ray of the window: something the map does not have).
+    for k in range(4):
+        mem.see(seen(2.0, 2.0, 0.6, t=0.1 * k), flying(1.0 + 0.05 * k, 0.0, t=0.1 * k))
+    assert len(mem.points) == 2  # from the third frame in a row on
+    x, y, _ = mem.points[0]
+    assert y == pytest.approx(-0.6 * math.sin(math.radians(22.5)), abs=0.02) and x > 1.4
+    # Beside it now (out of the camera's view): no sliding right into it; left, on is fine.
+    beside = pose(x, 0.0, t=0.5)
+    assert mem.keep_out(0.0, -0.3, beside) == pytest.approx((0.0, 0.0))
+    assert mem.keep_out(0.3, 0.3, beside) == (0.3, 0.3)
+    # Forgotten once the drone is far from it.
+    mem.see(None, pose(x + 2.0, 0.0, t=0.6))
+    assert mem.points == []
+    # The map's own wall, a stray frame, a person in the window, and what is read while
+    # hovering (one misread repeats every frame) are not remembered.
+    mem = SideMemory(_hall(), 1.0)
+    for k in range(4):  # 0.4 m off the left wall
+        mem.see(seen(0.6, 2.0, 2.0, t=0.1 * k), flying(1.0, 0.6, t=0.1 * k))
+    mem.see(seen(2.0, 2.0, 0.5, t=0.5), flying(1.0, 0.0, t=0.5))
+    for k in range(4):
+        mem.see(replace(seen(2.0, 2.0, 0.5, t=1 + 0.1 * k), people=(False, False, True)),
+                flying(1.0, 0.0, t=1 + 0.1 * k))
+    for k in range(4):
+        mem.see(seen(2.0, 2.0, 0.5, t=2 + 0.1 * k), pose(1.0, 0.0, t=2 + 0.1 * k))
+    assert mem.points == []
 
 
 def test_nothing_carries_the_drone_forward_in_the_danger_zone():
