@@ -32,7 +32,6 @@ from .control.flight import Command, FlightConfig, FlightController
 from .control.closing import ClosingMemory
 from .control.map_obstacles import MapObstacles
 from .control.relocalise import Relocaliser
-from .control.side_memory import SideMemory
 from .control.safety import (CONTINUE, DOWN, ESTOP, HOVER, LAND, RECONNECT, Observed,
                              SafetyConfig, Supervisor, Trip)
 from .drone import Drone
@@ -242,8 +241,7 @@ async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
     ctrl = FlightController(route, zones, config,
                             Relocaliser(m, m.cruise_height) if config.relocalise else None,
                             ClosingMemory(m, m.cruise_height) if closing else None,
-                            MapObstacles(m, m.cruise_height),
-                            SideMemory(m, m.cruise_height) if config.side_memory else None)
+                            MapObstacles(m, m.cruise_height))
     tm = drone.telemetry
     period = 1.0 / CONTROL_HZ
     next_tick = next_line = loop.time()

@@ -471,40 +471,6 @@ def test_two_people_side_by_side_are_both_remembered():
     assert len(mem.people) == 2 and max(p.t for p in mem.people) == 0.1
 
 
-def test_what_a_side_window_read_near_is_kept_out_of_once_beside_the_drone():
-    from groundstation.control.side_memory import SideMemory
-    def flying(x, y, t):  # on along +x at 0.5 m/s
-        return Pose(t, x, y, 1.0, 0.0, 0.5, 0.0, 0)
-
-    mem = SideMemory(_hall(), 1.0)  # walls at y = ±1
-    # Flying +x along the middle: the right window reads 0.6 m (the wall there is ≥ 1 m
-    # away along every ray of the window: something the map does not have).
-    for k in range(4):
-        mem.see(seen(2.0, 2.0, 0.6, t=0.1 * k), flying(1.0 + 0.05 * k, 0.0, t=0.1 * k))
-    assert len(mem.points) == 2  # from the third frame in a row on
-    x, y, _ = mem.points[0]
-    assert y == pytest.approx(-0.6 * math.sin(math.radians(22.5)), abs=0.02) and x > 1.4
-    # Beside it now (out of the camera's view): no sliding right into it; left, on is fine.
-    beside = pose(x, 0.0, t=0.5)
-    assert mem.keep_out(0.0, -0.3, beside) == pytest.approx((0.0, 0.0))
-    assert mem.keep_out(0.3, 0.3, beside) == (0.3, 0.3)
-    # Forgotten once the drone is far from it.
-    mem.see(None, pose(x + 2.0, 0.0, t=0.6))
-    assert mem.points == []
-    # The map's own wall, a stray frame, a person in the window, and what is read while
-    # hovering (one misread repeats every frame) are not remembered.
-    mem = SideMemory(_hall(), 1.0)
-    for k in range(4):  # 0.4 m off the left wall
-        mem.see(seen(0.6, 2.0, 2.0, t=0.1 * k), flying(1.0, 0.6, t=0.1 * k))
-    mem.see(seen(2.0, 2.0, 0.5, t=0.5), flying(1.0, 0.0, t=0.5))
-    for k in range(4):
-        mem.see(replace(seen(2.0, 2.0, 0.5, t=1 + 0.1 * k), people=(False, False, True)),
-                flying(1.0, 0.0, t=1 + 0.1 * k))
-    for k in range(4):
-        mem.see(seen(2.0, 2.0, 0.5, t=2 + 0.1 * k), pose(1.0, 0.0, t=2 + 0.1 * k))
-    assert mem.points == []
-
-
 def test_nothing_carries_the_drone_forward_in_the_danger_zone():
     m = _hall()
     # Turned 90° off the leg (as at a corner) and 0.3 m right of its line: the cross-track

@@ -29,7 +29,6 @@ from .map_obstacles import MapObstacles
 from .person_memory import PersonMemory
 from .relocalise import Relocaliser
 from .route import Progress, RouteFollower, wrap
-from .side_memory import SideMemory
 
 
 @dataclass(frozen=True)
@@ -58,7 +57,6 @@ class FlightConfig:
     relocalise: bool = True  # fix the estimate on the map's side walls (relocalise.py)
     closing: bool = True  # check a learned model's readings against the approach (closing.py)
     person_memory_s: float = 3.0  # a person seen near stands there this long after (person_memory.py)
-    side_memory: bool = True  # keep out of what a side window saw near, once out of view (side_memory.py)
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,15 +76,12 @@ class FlightController:
     ``closing``: what the arbiter is given instead of the readings themselves (see
     ``closing``): None for exact ones. ``known``: the map's own obstacles, put into the
     readings (``map_obstacles``). A person seen near is remembered where they stood for
-    ``person_memory_s``: in the readings, and kept out of the drone's way (``person_memory``).
-    ``sides``: what the side windows saw near, kept out of the drone's way once out of view
-    (``side_memory``)."""
+    ``person_memory_s``: in the readings, and kept out of the drone's way (``person_memory``)."""
 
     def __init__(self, route: Route, zones: Zones = Zones(), config: FlightConfig = FlightConfig(),
                  relocaliser: Relocaliser | None = None, closing: ClosingMemory | None = None,
-                 known: MapObstacles | None = None, sides: SideMemory | None = None):
+                 known: MapObstacles | None = None):
         self.follower = RouteFollower(route)
-        self.sides = sides
         self.relocaliser = relocaliser
         self.closing = closing
         self.known = known
@@ -109,8 +104,6 @@ class FlightController:
         if self.relocaliser:
             self.relocaliser.update(pose, distances, self.follower.current)
         pose = self.map_pose(pose)
-        if self.sides:
-            self.sides.see(distances, pose)
         if self.people:
             self.people.see(distances, pose)
             distances = self.people(distances, pose)
@@ -205,8 +198,6 @@ class FlightController:
         wy = speed * math.sin(h) + lateral * math.cos(h)
         if self.people:
             wx, wy = self.people.keep_out(wx, wy, pose)
-        if self.sides:
-            wx, wy = self.sides.keep_out(wx, wy, pose)
         vx = wx * math.cos(yaw) + wy * math.sin(yaw)
         vy = -wx * math.sin(yaw) + wy * math.cos(yaw)
         if decision.zone == DANGER:

@@ -102,23 +102,15 @@ class PersonMemory:
         """The map-frame velocity (``wx``, ``wy``) less what closes on any remembered person
         out of the camera's view and nearer than ``keep_m`` (those in view are in the
         readings, and the arbiter steers round them)."""
-        return keep_out([(p.x, p.y) for p in self.people], wx, wy, pose, self.keep_m,
-                        self.hfov_deg)
-
-
-def keep_out(points, wx: float, wy: float, pose: Pose, keep_m: float,
-             hfov_deg: float) -> tuple[float, float]:
-    """The map-frame velocity (``wx``, ``wy``) less the part that closes on any of the map
-    ``points`` (x, y) out of the camera's view and nearer than ``keep_m`` to the drone."""
-    yaw = math.radians(pose.yaw)
-    for px, py in points:
-        dx, dy = px - pose.x, py - pose.y
-        dist = math.hypot(dx, dy)
-        if dist >= keep_m or dist < 1e-6 or \
-                abs(math.degrees(wrap(math.atan2(dy, dx) - yaw))) < hfov_deg / 2:
-            continue
-        ux, uy = dx / dist, dy / dist
-        closing = wx * ux + wy * uy
-        if closing > 0:
-            wx, wy = wx - closing * ux, wy - closing * uy
-    return wx, wy
+        yaw = math.radians(pose.yaw)
+        for p in self.people:
+            dx, dy = p.x - pose.x, p.y - pose.y
+            dist = math.hypot(dx, dy)
+            if dist >= self.keep_m or dist < 1e-6 or \
+                    abs(math.degrees(wrap(math.atan2(dy, dx) - yaw))) < self.hfov_deg / 2:
+                continue
+            ux, uy = dx / dist, dy / dist
+            closing = wx * ux + wy * uy
+            if closing > 0:
+                wx, wy = wx - closing * ux, wy - closing * uy
+        return wx, wy
