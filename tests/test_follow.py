@@ -103,6 +103,26 @@ def test_tracker_drops_a_track_after_max_age_and_retargets():
     assert tr.target.id == 2
 
 
+def test_the_first_target_gives_way_to_someone_nearer_for_a_moment_only():
+    # On the floor at take-off a stranger far off is seen first; the person in front of
+    # the drone comes into the picture as it climbs: they are followed, not the stranger.
+    far, near = (60, 60, 72, 100), (110, 10, 160, 150)
+    tr = PersonTracker()
+    for k in range(6):
+        tr.update(k / 10, [Detection(far, 1.0)])
+    assert tr.target.box == pytest.approx(far, abs=1)
+    for k in range(6, 9):
+        tr.update(k / 10, [Detection(far, 1.0), Detection(near, 1.0)])
+    assert tr.target.box == pytest.approx(near, abs=2)
+    # Once settled (3 s), someone nearer does not take the followed person's place.
+    for k in range(9, 45):
+        tr.update(k / 10, [Detection(far, 1.0), Detection(near, 1.0)])
+    taller = (180, 0, 250, 160)
+    for k in range(45, 50):
+        tr.update(k / 10, [Detection(far, 1.0), Detection(near, 1.0), Detection(taller, 1.0)])
+    assert tr.target.box == pytest.approx(near, abs=2)
+
+
 def _frame(people, shape=(160, 256)):
     """A grey BGR frame with box-shaped people: (box, shirt BGR, trousers BGR) each."""
     image = np.full((*shape, 3), 128, np.uint8)

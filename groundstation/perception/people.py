@@ -293,9 +293,16 @@ def _kalman(box, t: float) -> cv2.KalmanFilter:
     return kf
 
 
+def _height(tr) -> float:
+    """A track's box height in pixels (0 for none)."""
+    return 0.0 if tr is None else tr.box[3] - tr.box[1]
+
+
 class PersonTracker:
     """Keeps identities of the people in view; ``target`` is the one being followed: the
-    nearest confirmed track once any has been seen ``acquire_hits`` times, kept while it
+    nearest confirmed track once any has been seen ``acquire_hits`` times (for ``settle_s``
+    after, one 1.5 times as tall replaces it: the person in front of the drone on the floor
+    is seen late), kept while it
     lives and still looks like them; then the confirmed track that looks most like them
     (about as tall as they were last seen, for the first ``retarget_any_s``); after
     ``forget_look_s`` without them, the nearest.
@@ -333,6 +340,8 @@ class PersonTracker:
         self.retarget_any_s = 3.0  # s after losing the target when anyone like them will do
         self.forget_look_s = 10.0  # s after losing the target when the nearest will do
         self.acquire_hits = 5  # sightings of the first target (a false alarm rarely lasts)
+        self.settle_s = 3.0  # s after the first pick when a nearer person is taken instead
+        self._first_t: float | None = None
 
     def update(self, t: float, detections: list[Detection], image: np.ndarray | None = None
                ) -> list[Track]:
@@ -392,6 +401,14 @@ class PersonTracker:
 
     def _choose_target(self) -> None:
         live = {tr.id: tr for tr in self.tracks if tr.hits >= self.confirm}
+        if self._first_t is not None and self._t - self._first_t < self.settle_s:
+            # The first pick is provisional: on the floor at take-off the camera sees the
+            # person in front of it cut at the top, or not at all, while a stranger further
+            # off is whole (lab walk 102: the drone followed a stranger's colours for 14 s).
+            near = max(live.values(), key=lambda c: c.box[3] - c.box[1], default=None)
+            if near is not None and near.id != self.target_id and \
+                    near.box[3] - near.box[1] > 1.5 * _height(live.get(self.target_id)):
+                self.target_id, self.target_look, self._unlike = near.id, None, 0
         tr = live.get(self.target_id)
         if tr is not None and tr.t_seen == self._t and tr.seen_look is not None:
             if self.target_look is None:
@@ -452,6 +469,8 @@ class PersonTracker:
         self._unlike = 0
         self._target_last = pick.box
         self._target_t = self._t
+        if last is None:
+            self._first_t = self._t
 
     @property
     def target(self) -> Track | None:
