@@ -302,8 +302,7 @@ class PersonTracker:
     """Keeps identities of the people in view; ``target`` is the one being followed: the
     nearest confirmed track once any has been seen ``acquire_hits`` times (for ``settle_s``
     after, one 1.5 times as tall replaces it: the person in front of the drone on the floor
-    is seen late), kept while it
-    lives and still looks like them; then the confirmed track that looks most like them
+    is seen late), kept while it lives and still looks like them; then the confirmed track that looks most like them
     (about as tall as they were last seen, for the first ``retarget_any_s``); after
     ``forget_look_s`` without them, the nearest.
 
@@ -405,9 +404,9 @@ class PersonTracker:
             # The first pick is provisional: on the floor at take-off the camera sees the
             # person in front of it cut at the top, or not at all, while a stranger further
             # off is whole (lab walk 102: the drone followed a stranger's colours for 14 s).
-            near = max(live.values(), key=lambda c: c.box[3] - c.box[1], default=None)
+            near = max(live.values(), key=_height, default=None)
             if near is not None and near.id != self.target_id and \
-                    near.box[3] - near.box[1] > 1.5 * _height(live.get(self.target_id)):
+                    _height(near) > 1.5 * _height(live.get(self.target_id)):
                 self.target_id, self.target_look, self._unlike = near.id, None, 0
         tr = live.get(self.target_id)
         if tr is not None and tr.t_seen == self._t and tr.seen_look is not None:
@@ -449,17 +448,17 @@ class PersonTracker:
                 # may have been a passer-by's, or cut by the picture's edge).
                 h = last[3] - last[1]
                 like = {i: d for i, d in like.items() if d <= self.learn_look or
-                        0.6 * h <= live[i].box[3] - live[i].box[1] <= 1.6 * h}
+                        0.6 * h <= _height(live[i]) <= 1.6 * h}
             if not like:
                 return
             pick = live[min(like, key=like.get)]
         elif last is None or lost > self.retarget_any_s:
-            pick = max(live.values(), key=lambda c: c.box[3] - c.box[1])  # the nearest
+            pick = max(live.values(), key=_height)  # the nearest
         else:
             # The followed person again: about where and about as tall as they were last
             # (a detector's false alarm on a door or a far stranger does not qualify).
             h = last[3] - last[1]
-            like = [c for c in live.values() if 0.6 * h <= c.box[3] - c.box[1] <= 1.6 * h]
+            like = [c for c in live.values() if 0.6 * h <= _height(c) <= 1.6 * h]
             if not like:
                 return
             cx, cy = (last[0] + last[2]) / 2, (last[1] + last[3]) / 2

@@ -343,13 +343,13 @@ class MapWorld:
         """Where off their path walker ``k`` (on it at ``x``, ``y``, ``aside`` off it) steps
         to pass the nearest other person ahead of them (``stood``: where everyone is);
         ``target`` if nobody is in the way."""
-        c, s_ = math.cos(heading), math.sin(heading)
+        cos, sin = math.cos(heading), math.sin(heading)
         nearest = PASS_AHEAD
         for j, (ox, oy) in enumerate(stood):
             if j == k:
                 continue
             dx, dy = ox - x, oy - y
-            along, rel = dx * c + dy * s_, -dx * s_ + dy * c - aside
+            along, rel = dx * cos + dy * sin, -dx * sin + dy * cos - aside
             if 0.0 < along < nearest and abs(rel) < PASS_ASIDE:
                 nearest = along
                 target = PASS_STEP if rel < 0 else -PASS_STEP
