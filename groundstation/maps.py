@@ -149,8 +149,7 @@ class CorridorMap:
 
     def is_free(self, x: float, y: float, margin: float = 0.0) -> bool:
         """True where (x, y) is in a corridor or room, at least ``margin`` from its walls."""
-        return any(c.contains(x, y, margin) for c in self.corridors) or any(
-            r.contains(x, y, margin) for r in self.rooms)
+        return self.clearance(x, y) >= margin
 
     def clearance(self, x: float, y: float) -> float:
         """Metres from (x, y) to the nearest wall of the corridor or room it is deepest in

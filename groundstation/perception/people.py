@@ -302,9 +302,9 @@ class PersonTracker:
     """Keeps identities of the people in view; ``target`` is the one being followed: the
     nearest confirmed track once any has been seen ``acquire_hits`` times (for ``settle_s``
     after, one 1.5 times as tall replaces it: the person in front of the drone on the floor
-    is seen late), kept while it lives and still looks like them; then the confirmed track that looks most like them
-    (about as tall as they were last seen, for the first ``retarget_any_s``); after
-    ``forget_look_s`` without them, the nearest.
+    is seen late), kept while it lives and still looks like them; then the confirmed track
+    that looks most like them (about as tall as they were last seen, for the first
+    ``retarget_any_s``); after ``forget_look_s`` without them, the nearest.
 
     With the frames given to ``update`` the colours take part (module docstring): a
     detection goes to a track only if it looks like it (``look_gate``), and the target track
