@@ -714,10 +714,14 @@ def _train_parser(train_sub, kind: str, help: str, description: str, *, epochs: 
     p.add_argument("--data", nargs="+", required=True, metavar="DIR",
                    help=f"data set(s) made by `groundstation dataset {kind}`")
     p.add_argument("--out", required=True, metavar="FILE", help="checkpoint to write")
-    p.add_argument("--epochs", type=_positive_int, default=epochs)
-    p.add_argument("--batch", type=_positive_int, default=batch, help=batch_help)
-    p.add_argument("--lr", type=_number(1e-6, 1.0, above_low=True), default=2e-3)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--epochs", type=_positive_int, default=epochs,
+                   help=f"passes over the training split (default {epochs})")
+    p.add_argument("--batch", type=_positive_int, default=batch,
+                   help=batch_help or f"images a step (default {batch})")
+    p.add_argument("--lr", type=_number(1e-6, 1.0, above_low=True), default=2e-3,
+                   help="peak learning rate, decayed on a cosine to zero (default 2e-3)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of weights, order and augmentation (default 0)")
     if steps_help:
         p.add_argument("--steps-per-epoch", type=int, default=0,
                        help=f"steps per epoch (default: {steps_help})")
@@ -957,9 +961,15 @@ def build_parser() -> argparse.ArgumentParser:
         "Train NSIDOR-Net or the two-stream baseline on a depth data set. Runs unchanged under "
         "torchrun --nproc_per_node=N (DDP). Keeps the best checkpoint at --out and a resumable "
         "state at --out.state.", epochs=8, batch=32, quiet="no progress bar or epoch lines")
-    tdepth.add_argument("--discretization", choices=["nsid", "nud", "sid", "ud"], default="nsid")
-    tdepth.add_argument("--head", choices=["ordinal", "coral"], default="ordinal")
-    tdepth.add_argument("--model", choices=["nsidora", "two-stream"], default="nsidora")
+    tdepth.add_argument("--discretization", choices=["nsid", "nud", "sid", "ud"], default="nsid",
+                        help="distance bins (default nsid, the paper's; nud, sid and ud for "
+                             "its comparisons)")
+    tdepth.add_argument("--head", choices=["ordinal", "coral"], default="ordinal",
+                        help="ordinal: the paper's independent classifiers (default); coral: "
+                             "rank-consistent, shared weights with ordered biases")
+    tdepth.add_argument("--model", choices=["nsidora", "two-stream"], default="nsidora",
+                        help="nsidora (default) or the two-stream regression baseline "
+                             "(frame + optical flow)")
     tdepth.add_argument("--workers", type=int, default=1, help="data loader processes (1)")
     tdepth.add_argument("--bf16", action="store_true",
                         help="bfloat16 autocast (weights stay fp32): ~25 %% faster on CPUs "
@@ -981,8 +991,13 @@ def build_parser() -> argparse.ArgumentParser:
         augment_help="no augmentation (for checking that a set can be fitted)")
     theading.add_argument("--val", nargs="+", metavar="DIR",
                           help="validation set(s) (default: every 10th actor of --data)")
-    theading.add_argument("--extractor", choices=["base", "mobile"], default="mobile")
-    theading.add_argument("--estimator", choices=["vanilla", "rnn", "ssl"], default="vanilla")
+    theading.add_argument("--extractor", choices=["base", "mobile"], default="mobile",
+                          help="feature extractor: the thesis's base (Table 3.1) or mobile "
+                               "(Table 3.2, default) network")
+    theading.add_argument("--estimator", choices=["vanilla", "rnn", "ssl"], default="vanilla",
+                          help="vanilla (an FC layer, default), rnn (the feature in four steps "
+                               "through a GRU cell) or ssl (vanilla plus the temporal triplet "
+                               "loss on unlabeled sequences)")
     theading.add_argument("--labeled-fraction", type=_number(0.0, 1.0, above_low=True),
                           default=1.0, help="share of training crops whose labels are used (1)")
     theading.add_argument("--size", type=_positive_int, default=64,
@@ -1026,12 +1041,14 @@ def build_parser() -> argparse.ArgumentParser:
         "depth", help="the NSIDORA paper's metrics on a data set",
         description="Danger/safe accuracy, precision, recall, F1; decision-area RMSE; RMSE over "
                     "the first 10 decision classes; per-class RMSE (and a PNG); batch-1 fps.")
-    edepth.add_argument("--model", required=True, metavar="FILE")
+    edepth.add_argument("--model", required=True, metavar="FILE",
+                        help="a `train depth` checkpoint (NSIDORA or two-stream)")
     source = edepth.add_mutually_exclusive_group(required=True)
     source.add_argument("--data", nargs="+", metavar="DIR", help="a depth data set")
     source.add_argument("--map", metavar="FILE", help="render a fresh set from this map")
-    edepth.add_argument("--frames", type=_positive_int, default=1000)
-    edepth.add_argument("--seed", type=int, default=12345)
+    edepth.add_argument("--frames", type=_positive_int, default=1000,
+                        help="frames to render with --map (1000)")
+    edepth.add_argument("--seed", type=int, default=12345, help="seed for --map (12345)")
     edepth.add_argument("--decoder", choices=["penalty", "dorn", "coral"], default=None,
                         help="ordinal decoder (default: penalty; coral for a CORAL head)")
     edepth.add_argument("--backend", choices=["auto", "openvino", "onnx", "torch"],
@@ -1047,7 +1064,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "heading model on a data set, or on crops rendered now from --maps with "
                     "--seed (default: the ring map, which no shipped training uses); each crop "
                     "batch-1 through the flight's runtime, the box's bearing taken off.")
-    eheading.add_argument("--model", required=True, metavar="FILE")
+    eheading.add_argument("--model", required=True, metavar="FILE",
+                          help="a `train heading` checkpoint")
     src = eheading.add_mutually_exclusive_group(required=True)
     src.add_argument("--data", nargs="+", metavar="DIR", help="data set(s) to score")
     src.add_argument("--frames", "--crops", type=_positive_int, metavar="N",
@@ -1055,7 +1073,8 @@ def build_parser() -> argparse.ArgumentParser:
     eheading.add_argument("--maps", nargs="+", metavar="FILE", help="maps for --frames")
     eheading.add_argument("--seed", type=int, default=99, help="seed for --frames (99)")
     eheading.add_argument("--backend", choices=["auto", "openvino", "onnx", "torch"],
-                          default="auto")
+                          default="auto", help="inference runtime, as in flight (default auto: "
+                                               "the fastest installed)")
     eheading.add_argument("--json", action="store_true", help="last line: one JSON object")
     eheading.set_defaults(func=cmd_eval_heading)
 
@@ -1067,13 +1086,17 @@ def build_parser() -> argparse.ArgumentParser:
                     "same walk, walker and world). Reports the share of each walk the person "
                     "was in view (truth), the distance error and collisions.")
     efollow.add_argument("--maps", nargs="+", metavar="FILE",
-                         default=["maps/lab.yaml", "maps/ring.yaml", "maps/office.yaml"])
+                         default=["maps/lab.yaml", "maps/ring.yaml", "maps/office.yaml"],
+                         help="maps to walk on (default: the shipped lab, ring, office)")
     efollow.add_argument("--n", type=_positive_int, default=5, help="walks per map (5)")
     efollow.add_argument("--seed", type=int, default=0, help="first walk's seed (0)")
     efollow.add_argument("--detector", default="people",
-                         metavar="people|hog|FILE.pt|FILE.onnx|oracle")
-    efollow.add_argument("--heading", default="heading", metavar="heading|FILE|none")
-    efollow.add_argument("--perception", default="nsidora", metavar="oracle|nsidora|FILE")
+                         metavar="people|hog|FILE.pt|FILE.onnx|oracle",
+                         help="person detector, as for follow (default people)")
+    efollow.add_argument("--heading", default="heading", metavar="heading|FILE|none",
+                         help="heading model, as for follow (default the shipped one)")
+    efollow.add_argument("--perception", default="nsidora", metavar="oracle|nsidora|FILE",
+                         help="obstacle distances, as for fly (default the shipped NSIDORA)")
     efollow.add_argument("--no-ablation", action="store_true",
                          help="only with feed-forward (half the time)")
     efollow.add_argument("--jobs", type=_positive_int, default=2, help="processes (2)")

@@ -164,6 +164,30 @@ def test_facing_box_flights_start_close_in_front_of_a_box():
     assert _facing_box_pose(lab, bare, rng) is None or bare.obstacles
 
 
+def test_augmentation_mirrors_the_labels_and_repeats_for_a_seed(tiny_set):
+    from groundstation.training.train_depth import TorchFrames
+    frames = DepthFrames(tiny_set)
+    torch.manual_seed(5)  # the per-process seed the draws start from
+    a, b = TorchFrames(frames, False, True, 1), TorchFrames(frames, False, True, 1)
+    firsts = [a[i] for i in range(6)]
+    seconds = [b[i] for i in range(6)]
+    for (xa, ya), (xb, yb) in zip(firsts, seconds):
+        assert torch.equal(xa, xb) and torch.equal(ya, yb)  # same seed, same draws
+    plain = TorchFrames(frames, False, False, 1)
+    mirrored = 0
+    for i, (x, y) in enumerate(firsts):
+        x0, y0 = plain[i]
+        if torch.equal(y, y0.flip(0)) and not torch.equal(y, y0):
+            mirrored += 1  # left and right swapped with the picture
+            assert np.corrcoef(x.flip(2).flatten(), x0.flatten())[0, 1] > 0.9
+        else:
+            assert torch.equal(y, y0)
+        assert not torch.equal(x, x0)  # brightness, contrast and colour always move
+    assert 0 < mirrored < 6
+    again = [a[i] for i in range(6)]  # the next epoch draws afresh
+    assert not all(torch.equal(p[0], q[0]) for p, q in zip(firsts, again))
+
+
 def _args(data, out, **kw):
     base = dict(data=[str(data)], out=str(out), discretization="nsid", head="ordinal",
                 model="nsidora", epochs=1, batch=8, lr=2e-3, seed=0, workers=0, bf16=False,

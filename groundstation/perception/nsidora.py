@@ -206,7 +206,7 @@ class NSIDORA(ObstacleModel):
     """A trained NSIDOR-Net as the flight's obstacle model: frame → WindowDistances, batch-1,
     on the inference thread (``threaded``), penalty-decoded (rank-consistent heads count their
     probabilities). ``backend``: a runtime of ``perception.runtime`` ("auto" picks the
-    fastest installed: OpenVINO, then onnxruntime, then torch)."""
+    fastest installed for this CPU: OpenVINO where it has native bf16, else onnxruntime)."""
     threaded = True
 
     def __init__(self, path, decoder: str | None = None, threads: int = 1,

@@ -8,11 +8,16 @@ Measured on the 2-core development machine (Xeon with AMX, 1 thread, NSIDOR-Net,
 preprocessing included; ``groundstation bench perception``): OpenVINO ~1.05 ms — its
 preprocessing (u8 → float, BGR → RGB, /255, NHWC → NCHW) is compiled into the graph, and on
 CPUs with native bf16 (AMX, AVX-512 BF16) it runs the convolutions in bf16, its default
-there; onnxruntime ~1.8 ms; torch eager channels-last ~3.9 ms. "auto" takes the first of
-those that is installed. ORT's int8 quantization measured slower here (2.0 ms), so none.
+there; onnxruntime ~1.8 ms; torch eager channels-last ~3.9 ms. On a CPU without native bf16
+(an AMD EPYC with AVX2, 2026-12-18) OpenVINO runs f32 and onnxruntime is the faster:
+NSIDORA 537 against 436 frames/s, the heading network 2,428 against 1,260 crops/s, the person
+detector 205 against 140 frames/s. So "auto" takes OpenVINO first where it reports BF16, else
+onnxruntime first, then whichever is installed. ORT's int8 quantization measured slower on
+the Xeon (2.0 ms), so none.
 """
 from __future__ import annotations
 
+import functools
 import io
 import threading
 import warnings
@@ -101,6 +106,17 @@ def _torch(model, examples, threads):
 _BUILDERS = {"openvino": _openvino, "onnx": _onnxruntime, "torch": _torch}
 
 
+@functools.cache
+def _auto_order() -> tuple[str, ...]:
+    """The runtimes "auto" tries, fastest first on this CPU (see above)."""
+    try:
+        import openvino as ov
+        native_bf16 = "BF16" in ov.Core().get_property("CPU", "OPTIMIZATION_CAPABILITIES")
+    except Exception:  # not installed, or no CPU plugin: onnxruntime or torch anyway
+        native_bf16 = False
+    return ("openvino", "onnx", "torch") if native_bf16 else ("onnx", "openvino", "torch")
+
+
 def compile(model: torch.nn.Module, examples: tuple, backend: str = "auto",
             threads: int = 1) -> tuple[Callable[..., np.ndarray], str]:
     """(run, name): ``run(frame_bgr_u8, *float_inputs)`` → output, and the runtime's name.
@@ -108,7 +124,7 @@ def compile(model: torch.nn.Module, examples: tuple, backend: str = "auto",
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}")
     model = model.eval()
-    order = ("openvino", "onnx", "torch") if backend == "auto" else (backend,)
+    order = _auto_order() if backend == "auto" else (backend,)
     for name in order:
         try:
             return _BUILDERS[name](model, examples, threads)

@@ -32,19 +32,27 @@ from .depth_metrics import evaluate_predictions
 
 
 class TorchFrames(Dataset):
-    """(image, [flow,] distances) samples; ``augment`` mirrors (swapping left and right)
-    and jitters brightness and contrast."""
+    """(image, [flow,] distances) samples; ``augment`` mirrors (swapping left and right),
+    jitters brightness and contrast and casts a colour (a gain per channel: white balance
+    differs from camera to camera and room to room)."""
 
     def __init__(self, frames: DepthFrames, two_stream: bool, augment: bool, seed: int):
         self.frames, self.two_stream, self.augment = frames, two_stream, augment
         self.seed = seed
+        self._rng = None
 
     def __len__(self):
         return len(self.frames)
 
+    def rng(self) -> np.random.Generator:
+        # One stream per process, seeded by torch's per-worker seed: the draws differ from
+        # epoch to epoch yet repeat from run to run (the sampler's order is seeded too).
+        if self._rng is None:
+            self._rng = np.random.default_rng([self.seed, torch.initial_seed() % 2**32])
+        return self._rng
+
     def __getitem__(self, i):
-        rng = np.random.default_rng([self.seed, i, int(time.monotonic_ns() % 1000)]) \
-            if self.augment else None
+        rng = self.rng() if self.augment else None
         img = self.frames.image(i)
         y = self.frames.labels[i].copy()
         flow = flow_input(self.frames.image(self.frames.previous(i)), img) \
@@ -56,8 +64,8 @@ class TorchFrames(Dataset):
                 if flow is not None:
                     flow = flow[:, ::-1].copy()
                     flow[..., 1] = (0.5 - flow[..., 1]) % 1.0  # the flow's angle mirrors too
-            img = np.clip(img.astype(np.float32) * rng.uniform(0.75, 1.25)
-                          + rng.uniform(-20, 20), 0, 255)
+            gain = rng.uniform(0.75, 1.25) * rng.uniform(0.9, 1.1, 3).astype(np.float32)
+            img = np.clip(img.astype(np.float32) * gain + rng.uniform(-20, 20), 0, 255)
         x = torch.from_numpy(np.ascontiguousarray(img[:, :, ::-1]).astype(np.float32) / 255.0
                              ).permute(2, 0, 1)
         out = [x]
