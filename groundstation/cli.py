@@ -704,6 +704,14 @@ def _dataset_parser(dataset_sub, kind: str, help: str, description: str, count: 
     return p
 
 
+def _backend_option(p) -> None:
+    """--backend: the runtimes of ``perception.runtime.BACKENDS``, spelt out here so that
+    ``--help`` does not import torch."""
+    p.add_argument("--backend", choices=["auto", "openvino", "onnx", "torch"], default="auto",
+                   help="inference runtime, as in flight (default auto: the fastest for this "
+                        "CPU, OpenVINO where it has native bf16, else onnxruntime)")
+
+
 def _train_parser(train_sub, kind: str, help: str, description: str, *, epochs: int,
                   batch: int, batch_help: str | None = None, quiet: str = "no progress bar",
                   steps_help: str | None = None, augment_help: str | None = None):
@@ -1051,9 +1059,7 @@ def build_parser() -> argparse.ArgumentParser:
     edepth.add_argument("--seed", type=int, default=12345, help="seed for --map (12345)")
     edepth.add_argument("--decoder", choices=["penalty", "dorn", "coral"], default=None,
                         help="ordinal decoder (default: penalty; coral for a CORAL head)")
-    edepth.add_argument("--backend", choices=["auto", "openvino", "onnx", "torch"],
-                        default="auto", help="inference runtime, as in flight (default auto: "
-                                             "the fastest installed)")
+    _backend_option(edepth)
     edepth.add_argument("--plot", metavar="PNG", help="write the per-class RMSE chart here")
     edepth.add_argument("--json", action="store_true", help="last line: one JSON object")
     edepth.set_defaults(func=cmd_eval_depth)
@@ -1072,9 +1078,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="render N crops now")
     eheading.add_argument("--maps", nargs="+", metavar="FILE", help="maps for --frames")
     eheading.add_argument("--seed", type=int, default=99, help="seed for --frames (99)")
-    eheading.add_argument("--backend", choices=["auto", "openvino", "onnx", "torch"],
-                          default="auto", help="inference runtime, as in flight (default auto: "
-                                               "the fastest installed)")
+    _backend_option(eheading)
     eheading.add_argument("--json", action="store_true", help="last line: one JSON object")
     eheading.set_defaults(func=cmd_eval_heading)
 
