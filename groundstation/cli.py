@@ -122,6 +122,9 @@ DEFAULT_MAP = "maps/lab.yaml"
 NO_CLOSING_HELP = ("trust each frame's obstacle reading as it is: no closing memory (by default "
                    "a reading that does not get nearer as the drone flies toward it is "
                    "checked against the earlier ones; docs/flight.md)")
+LOOMING_HELP = ("also measure the distance ahead by how fast it grows in the picture as the "
+                "drone closes in (experimental, off by default: over 40 missions it flew slower "
+                "and no safer; docs/flight.md)")
 NO_RELOCALISE_HELP = ("fly on the Flow deck's position estimate as it is (by default it is "
                       "corrected across each corridor from where the side windows see its "
                       "walls; docs/flight.md)")
@@ -257,7 +260,8 @@ def _fly_real(args, m, route, goal, model) -> int:
 def _flight_config(args, **more):
     """The FlightConfig of ``fly``'s and ``eval missions``' --no-* options (and ``more``)."""
     from .control.flight import FlightConfig
-    return FlightConfig(closing=not args.no_closing, relocalise=not args.no_relocalise, **more)
+    return FlightConfig(closing=not args.no_closing, relocalise=not args.no_relocalise,
+                        looming=args.looming, **more)
 
 
 def _fly_dry_run(args, m, route, goal, model) -> int:
@@ -669,6 +673,7 @@ def cmd_bench(args) -> int:
                        lambda m: m.run(seconds=min(args.seconds, 3.0), threads=args.threads)),
         "planner": ("timing the planner on generated maps (about 10 s)", lambda m: m.run()),
         "render": ("timing the simulated world (about 5 s)", lambda m: m.run()),
+        "looming": ("rendering approaches to a box face (about 20 s)", lambda m: m.run()),
         "pipeline": ("following a simulated walker in real time (about 30 s)",
                      lambda m: m.run(detector=args.detector)),
         "link": ("measuring the link (about 30 s)",
@@ -838,6 +843,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "models/people.pt, the default), hog, a checkpoint .pt or ONNX "
                           "file, or none (the obstacle network alone)")
     fly.add_argument("--no-closing", action="store_true", help=NO_CLOSING_HELP)
+    fly.add_argument("--looming", action="store_true", help=LOOMING_HELP)
     fly.add_argument("--no-relocalise", action="store_true", help=NO_RELOCALISE_HELP)
     fly.add_argument("--seed", type=int, default=0,
                      help="dry runs: textures, lights, people, sensor noise (default 0)")
@@ -1127,6 +1133,7 @@ def build_parser() -> argparse.ArgumentParser:
                            help="people seen in the obstacle distances, as `fly --detector`: "
                                 "people (default), hog, FILE, or none")
     emissions.add_argument("--no-closing", action="store_true", help=NO_CLOSING_HELP)
+    emissions.add_argument("--looming", action="store_true", help=LOOMING_HELP)
     emissions.add_argument("--no-relocalise", action="store_true", help=NO_RELOCALISE_HELP)
     emissions.add_argument("--jobs", type=_positive_int, default=2,
                            help="missions flown at once, one process each (default 2)")
@@ -1157,7 +1164,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="measure speed and timing, print the figures")
     bench.add_argument("what", nargs="?", default="all",
-                       choices=["link", "perception", "pipeline", "planner", "render", "all"],
+                       choices=["link", "perception", "pipeline", "planner", "render", "looming",
+                                "all"],
                        help="which benchmark (default all)")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--seconds", type=_seconds, default=10.0,

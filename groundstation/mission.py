@@ -38,6 +38,7 @@ from .drone import Drone
 from .errors import ConnectError, GroundstationError, NotAtGoalError, PerceptionError
 from .maps import CorridorMap
 from .perception import ObstacleModel, run_obstacle_perception
+from .perception.looming import WithLooming
 from .planner import Route
 from .types import Pose, WindowDistances
 
@@ -122,6 +123,8 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
     heading = math.degrees(math.atan2(route.legs[0].end.xy[1] - start.xy[1],
                                       route.legs[0].end.xy[0] - start.xy[0]))
     limit_s = limit_s if limit_s is not None else time_limit(route, config.cruise)
+    if config.looming and not getattr(model, "exact", False):
+        model = WithLooming(model)
 
     async def body(distances, tasks, sup, t_takeoff):
         return await _follow(drone, camera, distances, tasks, m, route, config, zones, sup,

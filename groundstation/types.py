@@ -102,6 +102,9 @@ class WindowDistances:
     # Each person the detector found: (metres to them, bearing rad left of the camera's
     # axis). The controller remembers where they stand (control/person_memory.py).
     people_at: tuple[tuple[float, float], ...] = ()
+    # 1/s: how fast the centre window grows in the picture (perception/looming.py); None
+    # when not measured.
+    expansion: float | None = None
 
     def as_tuple(self) -> tuple[float, float, float]:
         return self.left, self.centre, self.right

@@ -72,6 +72,15 @@ def test_bench_perception_times_both_networks_in_one_run():
     assert "heading" in perception.format_table(r)
 
 
+def test_bench_looming_reads_a_face_approached_at_the_creep():
+    from groundstation.bench import looming
+    r = looming.run()
+    creep = r["approaches"][0]
+    assert creep["read"] >= 0.8 * creep["frames_within_0_6_m"]
+    assert abs(creep["median_error_m"]) < 0.05 and creep["phantoms"] <= 3
+    assert "time to contact" in looming.format_table(r)
+
+
 def test_bench_pipeline_measures_frame_to_setpoint_latency():
     from groundstation.bench import pipeline
     r = pipeline.run(detector="oracle", walk_m=3.0)

@@ -536,3 +536,25 @@ def test_the_correction_spread_tells_a_failing_estimate_from_a_drifting_one():
                 reloc.update(pose(2.5, y, t=t), seen(1.41, 3.0, 1.41, t=t), leg)
         assert reloc.spread(t, 5.0) > 0.6 if fails else reloc.spread(t, 5.0) < 0.3
     assert reloc.spread(t + 10.0, 5.0) == 0.0  # forgotten after the window
+
+
+def test_a_face_that_grows_fast_is_near_whatever_it_looks_like():
+    from groundstation.control.closing import ClosingMemory
+    # Creeping at 0.15 m/s toward a face NSIDORA reads at 0.8 m from 1 m in; it grows at
+    # 0.15 / d per second in the picture, measured on one frame in three. The drone stops
+    # (danger) 0.45 m short of it, not on it, and stays stopped between the measurements.
+    m = load_map("maps/lab.yaml")
+    c = FlightController(plan(m, "room235"), closing=ClosingMemory())
+    zones = []
+    for k in range(120):  # (the drone's own commands are not flown: it is carried in)
+        t, x = k * 0.07, 5.0 + 0.15 * 0.07 * k
+        true = 6.0 - x
+        grows = 0.15 / true if k % 3 == 0 and true > 0 else None
+        cmd = c.step(Pose(t, x, 0.0, 1.0, 0.0, 0.15, 0.0, 0),
+                     replace(seen(3, 0.8, 3, t), expansion=grows), t)
+        zones.append((true, cmd.decision.zone))
+    assert all(z == DANGER for true, z in zones if 0 < true < 0.42)
+    # Hovering, growth says nothing about distance (a walker's, or noise): the reading stands.
+    mem = ClosingMemory()
+    out = mem(replace(seen(3, 0.8, 3, 0.0), expansion=0.5), pose(5.0, 0.0))
+    assert out.centre == pytest.approx(0.8)

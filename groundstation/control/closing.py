@@ -26,6 +26,15 @@ they would stop the drone behind them (the ninth session's attempt timed out beh
 walkers). What was recorded before is still applied: the detector also fires on a box face
 that fills the frame, and wiping the memory then (the tenth session), or setting it aside,
 lost it just when it mattered.
+
+With ``--looming`` (experimental, off by default: over 40 missions it flew slower and no
+safer; docs/flight.md), a second witness needs no support: how fast the window grows in the
+picture (``perception/looming.py``). Growth over forward speed is time to contact; times the speed it
+is the distance, on any textured face, whatever it looks like. Each such distance is a place
+of its own, and the nearest is kept like a supported one (and forgotten with them). It comes
+on one frame in a few (a turn, a plain patch, too slow a creep give none): acting on it only
+on the frame it came, the drone stopped and crept on by turns into a box it had measured at
+0.3 m (mission 36, 1-based).
 """
 from __future__ import annotations
 
@@ -36,6 +45,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..maps import CorridorMap
+from ..perception.looming import looming_distance
 from ..types import Pose, WindowDistances
 from .relocalise import CentreWindow
 from .route import wrap
@@ -44,6 +54,7 @@ from .route import wrap
 @dataclass(frozen=True)
 class ClosingConfig:
     near_m: float = 1.5  # readings nearer than this are remembered (further ones are coarse)
+    looming_m: float = 0.6  # a time-to-contact distance nearer than this is a place of its own
     mapped_m: float = 0.4  # a reading within this of the map's walls is left to the map
     aside_m: float = 0.3  # moved this far across the line of flight: forget
     turn_deg: float = 10.0  # turned this far from it: forget
@@ -72,6 +83,7 @@ class ClosingMemory:
         self._person_t = -math.inf
         self._seen_t: float | None = None
         self._last: Pose | None = None
+        self.looming = math.inf  # m: the last frame's time to contact × forward speed
         self._restart(None)
 
     def _restart(self, pose: Pose | None) -> None:
@@ -83,6 +95,7 @@ class ClosingMemory:
 
     def _forget(self) -> None:
         self._places.clear()
+        self._trusted = math.inf  # m along the axis from the line's start: the nearest looming
         self.ahead = math.inf  # m along the axis from the line's start: _nearest_supported
         self._further_since: float | None = None
 
@@ -112,14 +125,26 @@ class ClosingMemory:
             self._person_t = d.t
         self._recent.append(d.centre)
         med = float(np.median(self._recent))
-        closing = pose.vx * math.cos(self.axis) + pose.vy * math.sin(self.axis) >= cfg.still_m_s
+        forward = pose.vx * math.cos(self.axis) + pose.vy * math.sin(self.axis)
+        closing = forward >= cfg.still_m_s
+        # How fast the window grows, with the speed, says how far it is (looming.py), on any
+        # face with texture and whatever it looks like: a place of its own, no support needed.
+        # A walker coming closer grows faster still, and reads nearer: as it should.
+        # Only near, and only where NSIDORA too sees something near: across a whole flight the
+        # growth of walls, floor and passing walkers also reads near now and then, and trusted
+        # everywhere those stops made the missions slower and no safer (seventeenth session).
+        loom = looming_distance(d.expansion, forward)
+        self.looming = loom if loom < cfg.looming_m and med < cfg.near_m else math.inf
+        if self.looming < math.inf:
+            self._trusted = min(self._trusted, self.flown + self.looming)
+            self.ahead = min(self.ahead, self._trusted)
         # Only closing in tells a reading wrong; only a thing the map does not show; and not
         # a person, who may be walking away. (Forgetting, below, goes on regardless: a
         # walker waits for a drone that hovers just ahead of them.)
         if med < cfg.near_m and closing and med < self.mapped(pose) - cfg.mapped_m and \
                 not self.person_near(d.t):
             self._places.append(self.flown + med)
-            self.ahead = self._nearest_supported()
+            self.ahead = min(self._nearest_supported(), self._trusted)
         if not closing and med > self.ahead - self.flown + cfg.margin_m:
             if self._further_since is None:
                 self._further_since = d.t
@@ -146,4 +171,4 @@ class ClosingMemory:
         if d.t != self._seen_t:  # a new frame's reading (ticks outnumber frames)
             self._seen_t = d.t
             self._read(d, pose)
-        return replace(d, centre=min(d.centre, max(0.0, self.ahead - self.flown)))
+        return replace(d, centre=min(d.centre, self.looming, max(0.0, self.ahead - self.flown)))
