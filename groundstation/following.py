@@ -69,10 +69,12 @@ class FollowReport:
         return sum(self.range_errors) / len(self.range_errors) if self.range_errors else None
 
 
-async def run_person_perception(frames, perception, out: Latest) -> None:
+async def run_person_perception(frames, perception, out: Latest,
+                                then: Latest | None = None) -> None:
     """The people pipeline on each newest frame, on its own thread; publishes a PersonTrack
-    (or None while nobody is tracked) stamped with the frame's capture time."""
-    await run_on_newest(frames, perception, out, "people")
+    (or None while nobody is tracked) stamped with the frame's capture time, then hands the
+    frame on to ``then``."""
+    await run_on_newest(frames, perception, out, "people", then)
 
 
 def status_line(t: float, cmd, track: PersonTrack | None, source: str, pose=None) -> str:
@@ -108,6 +110,10 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
     out of sight for the follower's ``land_after_s``."""
     wall0 = time.monotonic()
     tracks: Latest[PersonTrack | None] = Latest("people")
+    # The obstacle network reads each frame after the people pipeline has: on 2 cores the two
+    # networks side by side slowed the detector, whose track is what the setpoint waits for
+    # (``bench pipeline``); walls are slow, and 4 ms later does not matter to them.
+    tracked: Latest = Latest("frames the people pipeline is done with")
     report = FollowReport()
 
     async def body(distances, tasks, sup, t_takeoff):
@@ -192,4 +198,6 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
         drone, uri, camera, model, m, start, f"({start[0]:.1f}, {start[1]:.1f})", guarded,
         landed, progress=progress, safety=safety, connect_timeout=connect_timeout,
         explain_crash=explain_crash, on_airborne=on_airborne,
-        extra_tasks=[("people", lambda: run_person_perception(camera.frames, people, tracks))])
+        obstacle_frames=tracked,
+        extra_tasks=[("people", lambda: run_person_perception(camera.frames, people, tracks,
+                                                              tracked))])

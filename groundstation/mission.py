@@ -170,14 +170,15 @@ async def airborne(drone: Drone, uri: str, camera: FrameSource, model: ObstacleM
                    explain_crash: Callable[[], str] | None = None,
                    on_airborne: Callable[[], None] | None = None,
                    goal: tuple[str, tuple[float, float]] | None = None,
-                   extra_tasks=()):
+                   extra_tasks=(), obstacle_frames: Latest | None = None):
     """The frame of every flight: connect, pre-flight checks (estimator reset at ``start`` =
     (x, y, heading°)), camera and obstacle perception, arm, take off to the map's cruise
     height; then ``await body(distances, tasks, supervisor, t_takeoff)``, land, and
     ``await landed(result, flight_s)``. A safety trip in ``body`` is answered (hold, land,
     reconnect, stop) before its one-line error is raised; anything else lands the drone.
     ``extra_tasks``: coroutine factories started with perception (their death ends the
-    flight like perception's)."""
+    flight like perception's). ``obstacle_frames``: where the obstacle network takes its
+    frames (default the camera's)."""
     loop = asyncio.get_running_loop()
     sup = Supervisor(safety, m)
     tasks: list[asyncio.Task] = []
@@ -191,7 +192,8 @@ async def airborne(drone: Drone, uri: str, camera: FrameSource, model: ObstacleM
             await camera.start()
             distances: Latest[WindowDistances] = Latest("distances")
             tasks.append(asyncio.create_task(
-                run_obstacle_perception(camera.frames, model, distances), name="perception"))
+                run_obstacle_perception(obstacle_frames or camera.frames, model, distances),
+                name="perception"))
             for name, factory in extra_tasks:
                 tasks.append(asyncio.create_task(factory(), name=name))
             await drone.arm()

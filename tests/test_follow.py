@@ -355,3 +355,49 @@ def test_follow_cli_refuses_bad_input():
     assert r.returncode == 2 and "nope.pt" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     r = run("--uri", "radio://0/80/2M", "--detector", "oracle", "--heading", "none")
     assert r.returncode == 2 and "--dry-run" in r.stderr
+
+
+def test_the_obstacle_network_reads_a_frame_after_the_people_pipeline():
+    # On 2 cores the two networks side by side slowed the detector the setpoint waits for:
+    # follow hands each frame on to the obstacle network once its track is out.
+    import asyncio
+
+    from groundstation.channels import Latest
+    from groundstation.following import run_person_perception
+    from groundstation.types import Frame
+
+    order = []
+
+    class Perception:
+        name = "people:test"
+
+        def __call__(self, frame):
+            order.append(("track", frame.seq))
+            return frame.seq
+
+    async def main():
+        frames, tracks, then = Latest("frames"), Latest("people"), Latest("after")
+
+        async def obstacle_network():
+            seen = then.version
+            while True:
+                frame = await then.next(seen)
+                seen = then.version
+                assert tracks.value == frame.seq  # its track was out first
+                order.append(("obstacles", frame.seq))
+
+        tasks = [asyncio.create_task(run_person_perception(frames, Perception(), tracks, then)),
+                 asyncio.create_task(obstacle_network())]
+        await asyncio.sleep(0.01)  # both waiting
+        for k in range(3):
+            frames.publish(Frame(k / 15, None, k, "test"))
+            for _ in range(20):
+                await asyncio.sleep(0.005)
+                if ("obstacles", k) in order:
+                    break
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+
+    asyncio.run(main())
+    assert order == [(w, k) for k in range(3) for w in ("track", "obstacles")]

@@ -48,10 +48,12 @@ async def run_obstacle_perception(frames: Latest[Frame], model: ObstacleModel,
     await run_on_newest(frames, model, out, "inference" if model.threaded else None)
 
 
-async def run_on_newest(frames: Latest[Frame], work, out: Latest, thread: str | None) -> None:
+async def run_on_newest(frames: Latest[Frame], work, out: Latest, thread: str | None,
+                        then: Latest[Frame] | None = None) -> None:
     """``out.publish(work(frame))`` for each newest frame, on a thread named ``thread`` (None:
-    inline, for work too cheap to hand over). A GroundstationError from ``work`` ends the task
-    as it is; anything else as a PerceptionError naming ``work.name`` and the frame."""
+    inline, for work too cheap to hand over), and the frame handed on to ``then`` after it. A
+    GroundstationError from ``work`` ends the task as it is; anything else as a
+    PerceptionError naming ``work.name`` and the frame."""
     from ..errors import GroundstationError
     loop = asyncio.get_running_loop()
     pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix=thread) if thread \
@@ -69,6 +71,8 @@ async def run_on_newest(frames: Latest[Frame], work, out: Latest, thread: str | 
                 raise PerceptionError(f"{work.name} failed on frame {frame.seq}: "
                                       f"{exc.__class__.__name__}: {exc}") from exc
             out.publish(result)
+            if then is not None:
+                then.publish(frame)
     finally:
         if pool:
             pool.shutdown(wait=False, cancel_futures=True)
