@@ -13,7 +13,8 @@ W, H, FOCAL = 256, 160, 128.0  # the FPV camera: 90° across 256 columns
 def _texture(seed=0):
     rng = np.random.default_rng(seed)
     t = rng.integers(0, 256, (120, 120), np.uint8)
-    return cv2.resize(cv2.GaussianBlur(t, (0, 0), 1.0), (1200, 1200), interpolation=cv2.INTER_LINEAR)
+    return cv2.resize(cv2.GaussianBlur(t, (0, 0), 1.0), (1200, 1200),
+                      interpolation=cv2.INTER_LINEAR)
 
 
 def _view(texture, distance_m, shift_px=0.0, noise=0.0, rng=None):

@@ -29,12 +29,12 @@ lost it just when it mattered.
 
 With ``--looming`` (experimental, off by default: over 40 missions it flew slower and no
 safer; docs/flight.md), a second witness needs no support: how fast the window grows in the
-picture (``perception/looming.py``). Growth over forward speed is time to contact; times the speed it
-is the distance, on any textured face, whatever it looks like. Each such distance is a place
-of its own, and the nearest is kept like a supported one (and forgotten with them). It comes
-on one frame in a few (a turn, a plain patch, too slow a creep give none): acting on it only
-on the frame it came, the drone stopped and crept on by turns into a box it had measured at
-0.3 m (mission 36, 1-based).
+picture (``perception/looming.py``). Forward speed over the growth rate is the distance, on
+any textured face, whatever it looks like. Each such distance is a place of its own, and the
+nearest is kept like a supported one (and forgotten with them). It comes on one frame in a
+few (a turn, a plain patch, too slow a creep give none): acting on it only on the frame it
+came, the drone stopped and crept on by turns into a box it had measured at 0.3 m (mission
+36, 1-based).
 """
 from __future__ import annotations
 

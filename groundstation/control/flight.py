@@ -57,7 +57,7 @@ class FlightConfig:
     relocalise: bool = True  # fix the estimate on the map's side walls (relocalise.py)
     closing: bool = True  # check a learned model's readings against the approach (closing.py)
     person_memory_s: float = 3.0  # a person seen near stands there this long after (person_memory.py)
-    looming: bool = False  # the centre window's time to contact, in the closing memory (closing.py)
+    looming: bool = False  # time to contact in the closing memory (closing.py; experimental)
 
 
 @dataclass(frozen=True, slots=True)
