@@ -55,6 +55,7 @@ from .route import wrap
 class ClosingConfig:
     near_m: float = 1.5  # readings nearer than this are remembered (further ones are coarse)
     looming_m: float = 0.6  # a time-to-contact distance nearer than this is a place of its own
+    creep_m_s: tuple[float, float] = (0.1, 0.25)  # ... measured at these forward speeds
     mapped_m: float = 0.4  # a reading within this of the map's walls is left to the map
     aside_m: float = 0.3  # moved this far across the line of flight: forget
     turn_deg: float = 10.0  # turned this far from it: forget
@@ -130,11 +131,14 @@ class ClosingMemory:
         # How fast the window grows, with the speed, says how far it is (looming.py), on any
         # face with texture and whatever it looks like: a place of its own, no support needed.
         # A walker coming closer grows faster still, and reads nearer: as it should.
-        # Only near, and only where NSIDORA too sees something near: across a whole flight the
-        # growth of walls, floor and passing walkers also reads near now and then, and trusted
+        # Only near, where NSIDORA too sees something near, at the decision zone's creep (where
+        # it measures well) and with nobody in the window: across a whole flight the growth
+        # of walls, floor and passing walkers also reads near now and then, and trusted
         # everywhere those stops made the missions slower and no safer (seventeenth session).
         loom = looming_distance(d.expansion, forward)
-        self.looming = loom if loom < cfg.looming_m and med < cfg.near_m else math.inf
+        creeping = cfg.creep_m_s[0] <= forward <= cfg.creep_m_s[1]
+        self.looming = loom if loom < cfg.looming_m and med < cfg.near_m and creeping and \
+            not d.people[1] else math.inf
         if self.looming < math.inf:
             self._trusted = min(self._trusted, self.flown + self.looming)
             self.ahead = min(self.ahead, self._trusted)
