@@ -123,8 +123,8 @@ NO_CLOSING_HELP = ("trust each frame's obstacle reading as it is: no closing mem
                    "a reading that does not get nearer as the drone flies toward it is "
                    "checked against the earlier ones; docs/flight.md)")
 LOOMING_HELP = ("also measure the distance ahead by how fast it grows in the picture as the "
-                "drone closes in (experimental, off by default: over 40 missions it flew slower "
-                "and no safer; docs/flight.md)")
+                "drone creeps toward it (experimental, off by default: in eval missions it was "
+                "no safer; docs/flight.md)")
 NO_RELOCALISE_HELP = ("fly on the Flow deck's position estimate as it is (by default it is "
                       "corrected across each corridor from where the side windows see its "
                       "walls; docs/flight.md)")

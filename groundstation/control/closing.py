@@ -27,8 +27,8 @@ walkers). What was recorded before is still applied: the detector also fires on 
 that fills the frame, and wiping the memory then (the tenth session), or setting it aside,
 lost it just when it mattered.
 
-With ``--looming`` (experimental, off by default: over 40 missions it flew slower and no
-safer; docs/flight.md), a second witness needs no support: how fast the window grows in the
+With ``--looming`` (experimental, off by default: in `eval missions` it was no safer;
+docs/flight.md), a second witness needs no support: how fast the window grows in the
 picture (``perception/looming.py``). Forward speed over the growth rate is the distance, on
 any textured face, whatever it looks like. Each such distance is a place of its own, and the
 nearest is kept like a supported one (and forgotten with them). It comes on one frame in a
