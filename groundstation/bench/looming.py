@@ -23,11 +23,11 @@ APPROACHES = (("creep, straight", 0.15, 0.0, 36.6), ("creep, turning ±8°", 0.1
 
 
 def _approach(world, rng, speed, wobble, x0, y=-0.5, z=1.1):
-    loom, rows, took = Looming(), [], []
+    loom, artefacts, rows, took = Looming(), Artefacts(), [], []
     dt = 1.0 / FPS
     for i, x in enumerate(np.arange(x0, 37.95, speed * dt)):
         yaw = wobble * math.sin(math.pi * i * dt)
-        image = Artefacts().apply(cv2.cvtColor(world.render(x, y, z, yaw), cv2.COLOR_RGB2BGR), rng)
+        image = artefacts.apply(cv2.cvtColor(world.render(x, y, z, yaw), cv2.COLOR_RGB2BGR), rng)
         true = world.window_distances(x, y, z, yaw)[1]
         t0 = time.perf_counter()
         rate = loom.update(i * dt, image)
