@@ -427,6 +427,51 @@ def test_the_side_walls_leave_the_estimate_alone_when_something_else_is_seen(wha
     assert reloc.update(pose(3.0, 0.0, t=4.0), seen(1.41, 3.0, 1.41, t=4.0), route.legs[0])
 
 
+def _hall_with_side_corridor():
+    from groundstation.maps import parse_map
+    # The hall of _hall with a 1.6 m corridor off its left wall at x = 3: a mouth from 2.2 to 3.8.
+    return parse_map({"name": "tee", "cruise_height": 1.0, "ceiling": 2.5,
+                      "places": [{"id": "a", "xy": [0.0, 0.0]}, {"id": "j", "xy": [3.0, 0.0]},
+                                 {"id": "b", "xy": [6.0, 0.0]}, {"id": "c", "xy": [3.0, 4.0]}],
+                      "corridors": [{"between": ["a", "j"], "width": 2.0},
+                                    {"between": ["j", "b"], "width": 2.0},
+                                    {"between": ["j", "c"], "width": 1.6}]})
+
+
+def _fly_past_the_mouth(m, believed_x, open_from):
+    """Readings down the middle of the tee's hall at 5 cm a frame, the left window on the
+    wall (1.41 m) until the true x reaches ``open_from`` and past the mouth's far side after
+    it; the estimate is the truth minus ``believed_x`` ahead. Returns the relocaliser."""
+    from groundstation.control.relocalise import Relocaliser
+    route = plan(m, "b", "a")
+    reloc = Relocaliser(m, 1.0)
+    for k in range(301):  # 30 m flown before: the estimate may be well off along the hall
+        reloc.update(pose(k * 0.1 - 30.0, 0.0, t=k * 0.01), None)
+    for k in range(16):
+        t, x = 3.1 + k * 0.04, 0.6 + 0.05 * k
+        left = 1.41 if x < open_from else 2.0
+        reloc.update(pose(x - believed_x, 0.0, t=t), seen(left, 3.0, 1.41, t=t), route.legs[0])
+    return reloc
+
+
+@pytest.mark.parametrize("lag", [0.3, -0.3])
+def test_a_side_wall_that_opens_fixes_the_estimate_along_the_leg(lag):
+    m = _hall_with_side_corridor()
+    # The left window's edge ray (45°) meets the wall 1 m ahead, so it passes the mouth's near
+    # edge (x = 2.2) with the drone at x = 1.2; the estimate is 0.3 m behind, or ahead.
+    reloc = _fly_past_the_mouth(m, lag, open_from=1.2)
+    assert reloc.mouth_fixes == 1
+    # 30 m flown: σ ≈ 0.35 m against the fix's 0.15 m, so most of the error is taken out.
+    assert reloc.offset[0] == pytest.approx(0.85 * lag, abs=0.05)
+    assert abs(reloc.offset[1]) < 0.02  # nothing learnt across
+
+
+def test_a_reading_that_opens_where_the_map_shows_a_wall_fixes_nothing():
+    # A plain hall: a far reading on the left (a stray, an open door) is nothing the map has.
+    reloc = _fly_past_the_mouth(_hall(), 0.3, open_from=1.2)
+    assert reloc.mouth_fixes == 0 and abs(reloc.offset[0]) < 1e-9
+
+
 def test_a_person_seen_near_is_remembered_where_they_stood():
     from groundstation.control.person_memory import PersonMemory
     mem = PersonMemory(keep_s=3.0, near_m=2.0, radius=0.25, keep_m=0.8)

@@ -46,6 +46,17 @@ class RelocaliseConfig:
     side_std_m: float = 0.3  # one cross-track measurement's error, inflated likewise
     side_agree_m: float = 0.25  # the two walls' cross-tracks must agree this well
     side_yaw_deg: float = 15.0  # flying this close to the leg's direction
+    side_clear_m: float = 1.7  # the centre window must read this far: nothing ahead
+    # Fix along the leg where a side wall gives way to an opening (``_mouth``).
+    mouths: bool = True
+    mouth_std_m: float = 0.15  # where the jump is seen: a frame or two late, yaw a few ° off
+    mouth_search_m: float = 1.0  # the map's jump must lie this near the estimate
+    wall_frames: int = 3  # frames on the wall ...
+    open_frames: int = 2  # ... then frames open
+    wall_read_m: float = 1.7  # a wall at the window's edge reads nearer than this; an
+    jump_m: float = 0.45  # opening this much further still (NSIDORA reads no further than
+    # 2 m, and an opening 2.2-2.5 m away as 1.75-2.0 m)
+    mouth_every_m: float = 1.5  # one fix per opening and side
 
 
 class CentreWindow:
@@ -83,7 +94,13 @@ class Relocaliser:
         self.side_fixes = 0  # readings of the side walls taken in
         self._last: Pose | None = None
         self._seen_t: float | None = None
+        self.mouth_fixes = 0  # along-the-leg fixes where a side wall opened
         self._history: deque[tuple[float, float, float]] = deque()  # (t, offset) after fixes
+        # Per side (left, right): (reading, x, y) of the last frames, and metres flown since
+        # that side's last fix at an opening.
+        n = config.wall_frames + config.open_frames
+        self._sides: tuple[deque, deque] = (deque(maxlen=n), deque(maxlen=n))
+        self._since_mouth = [math.inf, math.inf]
 
     def spread(self, now: float, window_s: float) -> float:
         """Metres the correction has spanned over the last ``window_s`` (the diagonal of the
@@ -107,6 +124,7 @@ class Relocaliser:
         if self._last is not None:
             flown = math.dist((pose.x, pose.y), (self._last.x, self._last.y))
             self.P += np.eye(2) * cfg.drift_per_m * flown
+            self._since_mouth = [f + flown for f in self._since_mouth]
             dt = pose.t - self._last.t
             turned = math.degrees(wrap(math.radians(pose.yaw - self._last.yaw)))
             turning = dt > 0 and abs(turned) / dt > cfg.max_turn_deg_s
@@ -122,7 +140,8 @@ class Relocaliser:
         px, py = p.x - pose.vx * lag, p.y - pose.vy * lag
         yaw = math.radians(p.yaw)
         side = cfg.sides and leg is not None and self._side_walls(px, py, yaw, d, leg)
-        taken = (cfg.facing and self._facing_wall(px, py, yaw, d)) or side
+        mouth = cfg.mouths and leg is not None and self._mouth(px, py, yaw, d, leg)
+        taken = (cfg.facing and self._facing_wall(px, py, yaw, d)) or side or mouth
         if taken:
             self._history.append((d.t, float(self.offset[0]), float(self.offset[1])))
         return taken
@@ -137,6 +156,10 @@ class Relocaliser:
         cross-tracks apart), and NSIDORA's bias on walls, the same on both sides, cancels."""
         cfg = self.cfg
         if any(d.people[0::2]) or not (math.isfinite(d.left) and math.isfinite(d.right)):
+            return False
+        # A box or person ahead also fills the side windows' inner columns, and one side's
+        # reading can then agree with the other's by chance (lab 49: 0.2 m off, beside a box).
+        if d.centre < cfg.side_clear_m:
             return False
         (x0, y0), (x1, y1) = leg.start.xy, leg.end.xy
         h = math.atan2(y1 - y0, x1 - x0)
@@ -167,6 +190,67 @@ class Relocaliser:
         self.P -= np.outer(gain, n @ self.P)
         self.side_fixes += 1
         return True
+
+    def _mouth(self, px: float, py: float, yaw: float, d: WindowDistances, leg: Leg) -> bool:
+        """An along-the-leg fix where a side wall gives way to an opening: a corridor's mouth,
+        a room. Side walls fix only the cross-track, so on a long straight leg the Flow deck's
+        scale error (1 %: 0.3 m in 28 m) grows unseen along it. A side window's nearest
+        surface is the wall where its edge ray meets it; the frame that ray first passes the
+        opening's near edge, the reading jumps from the wall's ~1.4 m to the far side of the
+        opening (past 2 m, where NSIDORA stops), within a frame or two. Where the map shows
+        that jump, within ``mouth_search_m`` of the estimate, is where the drone really was."""
+        cfg = self.cfg
+        (x0, y0), (x1, y1) = leg.start.xy, leg.end.xy
+        h = math.atan2(y1 - y0, x1 - x0)
+        straight = abs(math.degrees(wrap(yaw - h))) <= cfg.side_yaw_deg
+        u = np.array([math.cos(h), math.sin(h)])
+        edge = math.radians(cfg.hfov_deg / 2)
+        taken = False
+        for k, (sign, reading, person) in enumerate(((1, d.left, d.people[0]),
+                                                     (-1, d.right, d.people[2]))):
+            frames = self._sides[k]
+            frames.append((reading if straight and not person else math.nan, px, py))
+            if len(frames) < frames.maxlen or self._since_mouth[k] < cfg.mouth_every_m:
+                continue
+            wall, opened = list(frames)[:cfg.wall_frames], list(frames)[cfg.wall_frames:]
+            near = max(r for r, _, _ in wall)
+            if not (near < cfg.wall_read_m and all(
+                    r >= max(near + cfg.jump_m, cfg.wall_read_m) for r, _, _ in opened)):
+                continue  # (NaN, a turn or a person, fails both)
+            _, fx, fy = opened[0]  # the first frame past the edge
+            shift = self._jump(fx, fy, yaw, sign * edge, u)
+            if shift is None:
+                continue
+            s = float(u @ self.P @ u) + cfg.mouth_std_m ** 2
+            if abs(shift) > 3.0 * math.sqrt(s):
+                continue
+            gain = self.P @ u / s
+            self.offset += gain * shift  # the truth is further along the leg by ``shift``
+            self.P -= np.outer(gain, u @ self.P)
+            self._since_mouth[k] = 0.0
+            self.mouth_fixes += 1
+            taken = True
+        return taken
+
+    def _jump(self, x: float, y: float, yaw: float, angle: float, u: np.ndarray,
+              step: float = 0.02) -> float | None:
+        """Metres along ``u`` from (x, y) to the nearest point where the map's ray at
+        ``angle`` (from the camera's axis) passes from a wall in reading range to 0.8 m
+        further or more, the whole window open beyond it; None where there is none within
+        ``mouth_search_m``."""
+        cfg = self.cfg
+        reach = cfg.wall_read_m + 1.5
+        shifts = np.arange(-cfg.mouth_search_m, cfg.mouth_search_m + step / 2, step)
+        r = np.array([self._window.cast(x + t * u[0], y + t * u[1], yaw, angle, reach)
+                      for t in shifts])
+        jumps = np.flatnonzero((r[:-1] < cfg.wall_read_m) & (r[1:] > r[:-1] + 0.8))
+        for i in sorted(jumps, key=lambda i: abs(shifts[i])):
+            t = float(shifts[i] + step / 2)
+            beyond = x + (t + 0.1) * u[0], y + (t + 0.1) * u[1]
+            fan = np.linspace(0.0, angle, 7)  # the window's rays on that side
+            if min(self._window.cast(*beyond, yaw, a, reach) for a in fan) > cfg.wall_read_m + 0.3:
+                return t
+        return None
 
     def _facing_wall(self, px: float, py: float, yaw: float, d: WindowDistances) -> bool:
         cfg = self.cfg
