@@ -401,7 +401,39 @@ def test_the_side_walls_pull_a_drifted_estimate_across_to_the_truth():
                      route.legs[0])
     assert reloc.side_fixes == 40 and reloc.fixes == 0  # (facing fixes are off by default)
     assert reloc.correct(pose(4.0, 0.3)).y == pytest.approx(-0.37, abs=0.05)
-    assert abs(reloc.correct(pose(4.0, 0.3)).x - 4.0) < 0.01  # nothing learnt along
+    # Along, next to nothing is learnt: only the 0.3 m the estimate moved across since
+    # take-off could have been a scale error.
+    assert abs(reloc.correct(pose(4.0, 0.3)).x - 4.0) < 0.03
+
+
+def test_a_scale_error_learnt_after_a_turn_corrects_the_next_leg_too():
+    from groundstation.control.relocalise import Relocaliser
+    from groundstation.maps import parse_map
+    ell = parse_map({"name": "ell", "cruise_height": 1.0, "ceiling": 2.5,
+                     "places": [{"id": "a", "xy": [0.0, 0.0]}, {"id": "b", "xy": [20.0, 0.0]},
+                                {"id": "c", "xy": [20.0, 14.0]}],
+                     "corridors": [{"between": ["a", "b"], "width": 2.0},
+                                   {"between": ["b", "c"], "width": 2.0}]})
+    route = plan(ell, "c", "a")
+    reloc = Relocaliser(ell, 1.0)
+    scale = 1.02  # the estimate moves 2 % further than the drone
+    t = 0.0
+    for k in range(201):  # 20 m east down the middle: the side walls say nothing of it
+        t += 0.05
+        x = 0.1 * k
+        reloc.update(pose(scale * x, 0.0, t=t), seen(1.41, 3.0, 1.41, t=t), route.legs[0])
+    for k in range(1, 101):  # then north, down the middle of the second corridor
+        t += 0.05
+        y = 0.1 * k
+        reloc.update(pose(scale * 20.0, scale * y, yaw=90.0, t=t),
+                     seen(1.41, 3.0, 1.41, t=t), route.legs[1])
+    # The side walls put the drone 0.4 m west of where it believes: most of that is taken
+    # as the scale error (the rest as a shift), so most of the 0.2 m it has over-counted of
+    # the 10 m north is taken out too (a shift alone would leave all 0.2 m).
+    assert 0.01 < reloc.scale_error < 0.025
+    p = reloc.correct(pose(scale * 20.0, scale * 10.0, yaw=90.0))
+    assert p.x == pytest.approx(20.0, abs=0.05)
+    assert p.y == pytest.approx(10.0, abs=0.1)
 
 
 @pytest.mark.parametrize("what", ["box ahead", "person beside", "near the end wall",
@@ -461,9 +493,26 @@ def test_a_side_wall_that_opens_fixes_the_estimate_along_the_leg(lag):
     # edge (x = 2.2) with the drone at x = 1.2; the estimate is 0.3 m behind, or ahead.
     reloc = _fly_past_the_mouth(m, lag, open_from=1.2)
     assert reloc.mouth_fixes == 1
-    # 30 m flown: σ ≈ 0.35 m against the fix's 0.15 m, so most of the error is taken out.
-    assert reloc.offset[0] == pytest.approx(0.85 * lag, abs=0.05)
-    assert abs(reloc.offset[1]) < 0.02  # nothing learnt across
+    # 30 m flown: σ ≈ 0.35 m against the fix's 0.15 m, so most of the error is taken out;
+    # the side walls, read each frame, hold the cross-track.
+    assert reloc.offset[0] == pytest.approx(0.85 * lag, abs=0.06)
+    assert abs(reloc.offset[1]) < 0.05
+
+
+def test_a_side_wall_that_opens_as_the_camera_turns_fixes_nothing():
+    from groundstation.control.relocalise import Relocaliser
+    m = _hall_with_side_corridor()
+    route = plan(m, "b", "a")
+    reloc = Relocaliser(m, 1.0)
+    for k in range(301):
+        reloc.update(pose(k * 0.1 - 30.0, 0.0, t=k * 0.01), None)
+    # Hovering at x = 0.9, the camera swings left 1° a frame: the wall gives way in the left
+    # window as it would flying on, but nothing says where along the leg the drone is.
+    for k in range(10):
+        t = 3.1 + k * 0.04
+        reloc.update(pose(0.9, 0.0, yaw=float(k), t=t), seen(1.41 if k < 5 else 2.0, 3.0, 1.41, t=t),
+                     route.legs[0])
+    assert reloc.mouth_fixes == 0
 
 
 def test_a_reading_that_opens_where_the_map_shows_a_wall_fixes_nothing():
@@ -561,6 +610,29 @@ def test_the_maps_own_boxes_are_put_into_the_readings():
     assert ctrl.step(pose(2.0, 0.0, yaw=180.0), seen(3, 3, 3), 0.1).decision.zone == SAFE  # behind
     low = MapObstacles(_hall_with(((3.0, -0.9), (3.5, -0.3)), 0.8), 1.0)  # below the flight
     assert low.ranges(pose(2.0, 0.0)) == (math.inf, math.inf, math.inf)
+
+
+def test_no_velocity_closes_on_a_map_box_beside_the_drone_out_of_view():
+    from groundstation.control.map_obstacles import MapObstacles
+    m = _hall_with(((3.0, -0.9), (3.5, -0.3)), 1.4)  # a cabinet at the right wall
+    known = MapObstacles(m, 1.0)
+    # Past it, facing back down the hall (-x) and 0.2 m from its corner (3.0, -0.3), which
+    # is behind and beside the camera: sliding right (-y) toward the line is cut, along
+    # the hall and away from it is kept.
+    wx, wy = known.keep_out(-0.3, -0.3, pose(2.9, -0.1, yaw=180.0))
+    ux, uy = 0.1 / math.hypot(0.1, 0.2), -0.2 / math.hypot(0.1, 0.2)  # toward the corner
+    assert wx * ux + wy * uy == pytest.approx(0.0, abs=1e-9)
+    assert -wx * uy + wy * ux == pytest.approx(0.3 * uy - 0.3 * ux)  # the rest is kept
+    assert known.keep_out(-0.3, 0.2, pose(2.9, -0.1, yaw=180.0)) == (-0.3, 0.2)
+    assert known.keep_out(-0.3, -0.3, pose(2.0, 0.4, yaw=180.0)) == (-0.3, -0.3)  # far off
+    # In flight, 0.03 m off its line (flying -x), 0.33 m beside the box's face: the pull
+    # back toward the line closes on it without the map's box, not with it.
+    def closing(known):
+        ctrl = FlightController(plan(m, "a", "b"), known=known)
+        cmd = ctrl.step(pose(3.1, 0.03, yaw=180.0), seen(3, 3, 3), 0.0)
+        return cmd.vy  # (body → map at yaw 180°: -vy toward -y, the face)
+    assert closing(None) > 0.01
+    assert closing(known) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_the_correction_spread_tells_a_failing_estimate_from_a_drifting_one():

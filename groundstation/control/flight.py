@@ -199,6 +199,8 @@ class FlightController:
         wy = speed * math.sin(h) + lateral * math.cos(h)
         if self.people:
             wx, wy = self.people.keep_out(wx, wy, pose)
+        if self.known:
+            wx, wy = self.known.keep_out(wx, wy, pose)
         vx = wx * math.cos(yaw) + wy * math.sin(yaw)
         vy = -wx * math.sin(yaw) + wy * math.cos(yaw)
         if decision.zone == DANGER:

@@ -1,15 +1,20 @@
 """Re-localisation on the map's walls: the Flow deck's position estimate drifts (its optical
-flow has a scale error of about 1 % and a random walk; a 36 m route ends 0.3–0.7 m off), so
-the ground station can keep a map-frame correction of it, fixed from what NSIDORA reads
-(``FlightConfig(relocalise=True)``; off by default: over 100 missions NSIDORA's wall readings
-were not yet good enough for it to gain, see ``docs/flight.md``).
+flow has a scale error of a percent or two and a random walk; a 36 m route ends 0.3–0.9 m
+off), so the ground station keeps a map-frame correction of it, fixed from what NSIDORA reads
+(``FlightConfig(relocalise=True)``, the default).
 
-When the centre window should see a wall of the map close by (0.5–1.8 m: NSIDORA's decision
-area, where its classes are finest — that is at every corner, where the drone stops in front of
-the far wall and turns), the reading is compared with the distance the map gives from the
-corrected estimate. The difference is the estimate's error along the ray; a two-state Kalman
-filter weighs it against how far the drone has flown since the last fix. Readings much nearer
-than the map's wall are a box or a person and are left out (the innovation gate), as are
+The correction is ``a + c·D``: a shift ``a`` and a scale error ``c`` times ``D``, how far the
+estimate has moved since take-off. A three-state Kalman filter holds (a, c): the shift's
+uncertainty grows with distance flown (the random walk), the scale's does not, so a fix after
+a turn, which tells how far the last leg really was, also corrects every metre flown after it.
+
+Three kinds of fix, each a distance NSIDORA reads against the one the map gives from the
+corrected estimate:
+- the side walls (``_side_walls``): across the leg, while flying down a plain corridor;
+- an opening in a side wall (``_mouth``): along the leg, the frame a side window's reading
+  jumps from the wall to the far side of a corridor's mouth or a room;
+- a wall facing the camera (``_facing_wall``, off: it lost missions).
+Readings much nearer than the map's walls are a box or a person and are left out, as are
 readings while the drone moves fast or turns quickly (the frame and the pose would disagree).
 """
 from __future__ import annotations
@@ -33,7 +38,9 @@ class RelocaliseConfig:
     near_m: float = 0.5  # the map's wall must be this far or more ...
     far_m: float = 1.8  # ... and no further, for a reading to count
     reading_std_m: float = 0.35  # one reading's error, inflated: successive frames share it
-    drift_per_m: float = 0.004  # m² of position variance per metre flown (≈ 1 % scale error)
+    walk_per_m: float = 0.004  # m² of position variance per metre flown (the random walk,
+    # inflated: a failing Flow deck must move the correction fast, see safety.py)
+    scale_std: float = 0.02  # the Flow deck's scale error, before any fix
     start_std_m: float = 0.05  # at take-off, on the place it starts from
     facing_deg: float = 12.0  # the wall's nearest point within this of the camera's axis
     gate_m: float = 0.45  # innovations larger than this (or 2.5 σ) are something else
@@ -57,6 +64,8 @@ class RelocaliseConfig:
     jump_m: float = 0.45  # opening this much further still (NSIDORA reads no further than
     # 2 m, and an opening 2.2-2.5 m away as 1.75-2.0 m)
     mouth_every_m: float = 1.5  # one fix per opening and side
+    mouth_turn_deg: float = 2.0  # the heading steady over those frames ...
+    mouth_forward_m: float = 0.04  # ... and this much flown along the leg
 
 
 class CentreWindow:
@@ -88,8 +97,11 @@ class Relocaliser:
                  config: RelocaliseConfig = RelocaliseConfig()):
         self.cfg = config
         self._window = CentreWindow(m, height, config.hfov_deg, config.forward_m)
-        self.offset = np.zeros(2)  # added to the estimate
-        self.P = np.eye(2) * config.start_std_m ** 2
+        # The correction added to the estimate is a + c·D: (a_x, a_y, c), and its covariance.
+        self.state = np.zeros(3)
+        self.P = np.diag([config.start_std_m ** 2] * 2 + [config.scale_std ** 2])
+        self._origin: np.ndarray | None = None  # the estimate at take-off
+        self._D = np.zeros(2)  # the estimate's displacement from there, at the last pose
         self.fixes = 0  # readings of a facing wall taken in
         self.side_fixes = 0  # readings of the side walls taken in
         self._last: Pose | None = None
@@ -113,17 +125,49 @@ class Relocaliser:
         xs, ys = [h[1] for h in self._history], [h[2] for h in self._history]
         return math.hypot(max(xs) - min(xs), max(ys) - min(ys))
 
+    @property
+    def offset(self) -> np.ndarray:
+        """Metres added to the estimate at the last pose."""
+        return self.state[:2] + self.state[2] * self._D
+
+    @property
+    def scale_error(self) -> float:
+        """How much further the estimate moves than the drone: 0.01 is 1 %."""
+        return -float(self.state[2])
+
+    def _displacement(self, pose: Pose) -> np.ndarray:
+        if self._origin is None:
+            return np.zeros(2)
+        return np.array([pose.x, pose.y]) - self._origin
+
     def correct(self, pose: Pose) -> Pose:
-        return replace(pose, x=pose.x + float(self.offset[0]), y=pose.y + float(self.offset[1]))
+        o = self.state[:2] + self.state[2] * self._displacement(pose)
+        return replace(pose, x=pose.x + float(o[0]), y=pose.y + float(o[1]))
+
+    def _fix(self, h: np.ndarray, innovation: float, std: float, gate=None) -> bool:
+        """Take in one measurement: the truth lies ``innovation`` metres further along ``h``
+        (a map-frame row) than the corrected estimate, read with ``std``. ``gate(s)``: the
+        largest innovation believed, given its variance ``s``."""
+        H = np.array([h[0], h[1], float(h @ self._D)])
+        s = float(H @ self.P @ H) + std ** 2
+        if gate is not None and abs(innovation) > gate(s):
+            return False
+        gain = self.P @ H / s
+        self.state += gain * innovation
+        self.P -= np.outer(gain, H @ self.P)
+        return True
 
     def update(self, pose: Pose, d: WindowDistances | None, leg: Leg | None = None) -> bool:
         """Grow the uncertainty by the distance flown; take ``d`` in if it is new and usable
         (the side walls too, when ``leg``, the leg being flown, is given). True when it was
         taken in."""
         cfg = self.cfg
+        if self._origin is None:
+            self._origin = np.array([pose.x, pose.y])
+        self._D = self._displacement(pose)
         if self._last is not None:
             flown = math.dist((pose.x, pose.y), (self._last.x, self._last.y))
-            self.P += np.eye(2) * cfg.drift_per_m * flown
+            self.P[:2, :2] += np.eye(2) * cfg.walk_per_m * flown
             self._since_mouth = [f + flown for f in self._since_mouth]
             dt = pose.t - self._last.t
             turned = math.degrees(wrap(math.radians(pose.yaw - self._last.yaw)))
@@ -184,10 +228,7 @@ class Relocaliser:
         z = (from_left + from_right) / 2
         if abs(z) > half:
             return False
-        s = float(n @ self.P @ n) + cfg.side_std_m ** 2
-        gain = self.P @ n / s
-        self.offset += gain * (z - cross)  # the truth is further along n by the innovation
-        self.P -= np.outer(gain, n @ self.P)
+        self._fix(n, z - cross, cfg.side_std_m)  # the truth is further along n by z - cross
         self.side_fixes += 1
         return True
 
@@ -202,31 +243,42 @@ class Relocaliser:
         cfg = self.cfg
         (x0, y0), (x1, y1) = leg.start.xy, leg.end.xy
         h = math.atan2(y1 - y0, x1 - x0)
-        straight = abs(math.degrees(wrap(yaw - h))) <= cfg.side_yaw_deg
+        psi = wrap(yaw - h)
+        straight = abs(math.degrees(psi)) <= cfg.side_yaw_deg
         u = np.array([math.cos(h), math.sin(h)])
+        n = np.array([-u[1], u[0]])  # the leg's left
         edge = math.radians(cfg.hfov_deg / 2)
         taken = False
         for k, (sign, reading, person) in enumerate(((1, d.left, d.people[0]),
                                                      (-1, d.right, d.people[2]))):
             frames = self._sides[k]
-            frames.append((reading if straight and not person else math.nan, px, py))
+            frames.append((reading if straight and not person else math.nan, px, py, yaw))
             if len(frames) < frames.maxlen or self._since_mouth[k] < cfg.mouth_every_m:
                 continue
             wall, opened = list(frames)[:cfg.wall_frames], list(frames)[cfg.wall_frames:]
-            near = max(r for r, _, _ in wall)
+            near = max(f[0] for f in wall)
             if not (near < cfg.wall_read_m and all(
-                    r >= max(near + cfg.jump_m, cfg.wall_read_m) for r, _, _ in opened)):
+                    f[0] >= max(near + cfg.jump_m, cfg.wall_read_m) for f in opened)):
                 continue  # (NaN, a turn or a person, fails both)
-            _, fx, fy = opened[0]  # the first frame past the edge
+            # Flown past the edge, not turned past it: a camera swinging round a corner sees
+            # the wall give way too (office 30: 0.34 m the wrong way, into the end wall).
+            yaws = [f[3] for f in frames]
+            forward = (np.array(frames[-1][1:3]) - np.array(frames[0][1:3])) @ u
+            if max(abs(wrap(a - yaw)) for a in yaws) > math.radians(cfg.mouth_turn_deg) or \
+                    forward < cfg.mouth_forward_m:
+                continue
+            _, fx, fy, _ = opened[0]  # the first frame past the edge
             shift = self._jump(fx, fy, yaw, sign * edge, u)
             if shift is None:
                 continue
-            s = float(u @ self.P @ u) + cfg.mouth_std_m ** 2
-            if abs(shift) > 3.0 * math.sqrt(s):
+            # Where the edge ray passes the edge depends on how far the wall is beside the
+            # drone too: a/tan(angle to the leg) ahead of it. So the jump measures the error
+            # along the leg less 1/tan of it across toward that wall (along the edge ray's
+            # normal, at 45°): where the cross-track is uncertain (no side fixes since a
+            # turn), the Kalman gain shares the shift out between the two.
+            H = u - sign * n / math.tan(edge + sign * psi)
+            if not self._fix(H, shift, cfg.mouth_std_m, gate=lambda s: 3.0 * math.sqrt(s)):
                 continue
-            gain = self.P @ u / s
-            self.offset += gain * shift  # the truth is further along the leg by ``shift``
-            self.P -= np.outer(gain, u @ self.P)
             self._since_mouth[k] = 0.0
             self.mouth_fixes += 1
             taken = True
@@ -267,11 +319,8 @@ class Relocaliser:
         # The reading is the true range; the map's from the estimate is short by the error
         # along the ray: innovation = e·u, where the estimate is the truth plus e.
         innovation = d.centre - expected
-        s = float(u @ self.P @ u) + cfg.reading_std_m ** 2
-        if abs(innovation) > min(cfg.gate_m, max(0.15, 2.5 * math.sqrt(s))):
+        if not self._fix(u, -innovation, cfg.reading_std_m,
+                         gate=lambda s: min(cfg.gate_m, max(0.15, 2.5 * math.sqrt(s)))):
             return False
-        gain = self.P @ u / s
-        self.offset -= gain * innovation
-        self.P -= np.outer(gain, u @ self.P)
         self.fixes += 1
         return True
