@@ -53,18 +53,19 @@ class RelocaliseConfig:
     side_std_m: float = 0.3  # one cross-track measurement's error, inflated likewise
     side_agree_m: float = 0.25  # the two walls' cross-tracks must agree this well
     side_yaw_deg: float = 15.0  # flying this close to the leg's direction
-    side_clear_m: float = 1.7  # the centre window must read this far: nothing ahead
+    side_clear_m: float = 0.0  # the centre window must read this far: nothing ahead
     # Fix along the leg where a side wall gives way to an opening (``_mouth``).
     mouths: bool = True
     mouth_std_m: float = 0.15  # where the jump is seen: a frame or two late, yaw a few ° off
     mouth_search_m: float = 1.0  # the map's jump must lie this near the estimate
     wall_frames: int = 3  # frames on the wall ...
     open_frames: int = 2  # ... then frames open
-    wall_read_m: float = 1.7  # a wall at the window's edge reads nearer than this; an
-    jump_m: float = 0.45  # opening this much further still (NSIDORA reads no further than
-    # 2 m, and an opening 2.2-2.5 m away as 1.75-2.0 m)
+    wall_read_m: float = 1.7  # a wall at the window's edge reads nearer than this (the
+    jump_m: float = 0.45  # median of those frames); an opening this much further and past
+    # it (NSIDORA reads no further than 2 m, and an opening 2.2-2.5 m away as 1.75-2.0 m)
     mouth_every_m: float = 1.5  # one fix per opening and side
-    mouth_turn_deg: float = 2.0  # the heading steady over those frames ...
+    mouth_turn_deg: float = 4.0  # the heading steady over those frames (a 4° turn moves the
+    # edge ray's mark on a wall 1 m off by 0.14 m) ...
     mouth_forward_m: float = 0.04  # ... and this much flown along the leg
 
 
@@ -256,7 +257,7 @@ class Relocaliser:
             if len(frames) < frames.maxlen or self._since_mouth[k] < cfg.mouth_every_m:
                 continue
             wall, opened = list(frames)[:cfg.wall_frames], list(frames)[cfg.wall_frames:]
-            near = max(f[0] for f in wall)
+            near = float(np.median([f[0] for f in wall]))  # (the last may be rising)
             if not (near < cfg.wall_read_m and all(
                     f[0] >= max(near + cfg.jump_m, cfg.wall_read_m) for f in opened)):
                 continue  # (NaN, a turn or a person, fails both)
