@@ -401,13 +401,11 @@ def test_the_side_walls_pull_a_drifted_estimate_across_to_the_truth():
                      route.legs[0])
     assert reloc.side_fixes == 40 and reloc.fixes == 0  # (facing fixes are off by default)
     assert reloc.correct(pose(4.0, 0.3)).y == pytest.approx(-0.37, abs=0.05)
-    # Along, next to nothing is learnt: only the 0.3 m the estimate moved across since
-    # take-off could have been a scale error.
-    assert abs(reloc.correct(pose(4.0, 0.3)).x - 4.0) < 0.03
+    assert abs(reloc.correct(pose(4.0, 0.3)).x - 4.0) < 0.01  # nothing learnt along
 
 
 def test_a_scale_error_learnt_after_a_turn_corrects_the_next_leg_too():
-    from groundstation.control.relocalise import Relocaliser
+    from groundstation.control.relocalise import RelocaliseConfig, Relocaliser
     from groundstation.maps import parse_map
     ell = parse_map({"name": "ell", "cruise_height": 1.0, "ceiling": 2.5,
                      "places": [{"id": "a", "xy": [0.0, 0.0]}, {"id": "b", "xy": [20.0, 0.0]},
@@ -415,7 +413,7 @@ def test_a_scale_error_learnt_after_a_turn_corrects_the_next_leg_too():
                      "corridors": [{"between": ["a", "b"], "width": 2.0},
                                    {"between": ["b", "c"], "width": 2.0}]})
     route = plan(ell, "c", "a")
-    reloc = Relocaliser(ell, 1.0)
+    reloc = Relocaliser(ell, 1.0, RelocaliseConfig(scale_std=0.02))  # (off by default)
     scale = 1.02  # the estimate moves 2 % further than the drone
     t = 0.0
     for k in range(201):  # 20 m east down the middle: the side walls say nothing of it
@@ -474,9 +472,9 @@ def _fly_past_the_mouth(m, believed_x, open_from):
     """Readings down the middle of the tee's hall at 5 cm a frame, the left window on the
     wall (1.41 m) until the true x reaches ``open_from`` and past the mouth's far side after
     it; the estimate is the truth minus ``believed_x`` ahead. Returns the relocaliser."""
-    from groundstation.control.relocalise import Relocaliser
+    from groundstation.control.relocalise import RelocaliseConfig, Relocaliser
     route = plan(m, "b", "a")
-    reloc = Relocaliser(m, 1.0)
+    reloc = Relocaliser(m, 1.0, RelocaliseConfig(mouths=True))  # (off by default)
     for k in range(301):  # 30 m flown before: the estimate may be well off along the hall
         reloc.update(pose(k * 0.1 - 30.0, 0.0, t=k * 0.01), None)
     for k in range(16):
@@ -500,10 +498,10 @@ def test_a_side_wall_that_opens_fixes_the_estimate_along_the_leg(lag):
 
 
 def test_a_side_wall_that_opens_as_the_camera_turns_fixes_nothing():
-    from groundstation.control.relocalise import Relocaliser
+    from groundstation.control.relocalise import RelocaliseConfig, Relocaliser
     m = _hall_with_side_corridor()
     route = plan(m, "b", "a")
-    reloc = Relocaliser(m, 1.0)
+    reloc = Relocaliser(m, 1.0, RelocaliseConfig(mouths=True))
     for k in range(301):
         reloc.update(pose(k * 0.1 - 30.0, 0.0, t=k * 0.01), None)
     # Hovering at x = 0.9, the camera swings left 1° a frame: the wall gives way in the left
@@ -615,24 +613,31 @@ def test_the_maps_own_boxes_are_put_into_the_readings():
 def test_no_velocity_closes_on_a_map_box_beside_the_drone_out_of_view():
     from groundstation.control.map_obstacles import MapObstacles
     m = _hall_with(((3.0, -0.9), (3.5, -0.3)), 1.4)  # a cabinet at the right wall
-    known = MapObstacles(m, 1.0)
+    known = MapObstacles(m, 1.0, keep_gain=1.0)
     # Past it, facing back down the hall (-x) and 0.2 m from its corner (3.0, -0.3), which
     # is behind and beside the camera: sliding right (-y) toward the line is cut, along
     # the hall and away from it is kept.
     wx, wy = known.keep_out(-0.3, -0.3, pose(2.9, -0.1, yaw=180.0))
     ux, uy = 0.1 / math.hypot(0.1, 0.2), -0.2 / math.hypot(0.1, 0.2)  # toward the corner
-    assert wx * ux + wy * uy == pytest.approx(0.0, abs=1e-9)
+    gap = math.hypot(0.1, 0.2)
+    assert wx * ux + wy * uy == pytest.approx(gap - 0.2, abs=1e-9)  # 1/s × (gap - 0.2 m)
     assert -wx * uy + wy * ux == pytest.approx(0.3 * uy - 0.3 * ux)  # the rest is kept
     assert known.keep_out(-0.3, 0.2, pose(2.9, -0.1, yaw=180.0)) == (-0.3, 0.2)
-    assert known.keep_out(-0.3, -0.3, pose(2.0, 0.4, yaw=180.0)) == (-0.3, -0.3)  # far off
-    # In flight, 0.03 m off its line (flying -x), 0.33 m beside the box's face: the pull
-    # back toward the line closes on it without the map's box, not with it.
+    assert known.keep_out(-0.3, -0.3, pose(2.0, 0.6, yaw=180.0)) == (-0.3, -0.3)  # far off
+    # At 0.2 m from its face nothing may close on it.
+    assert known.keep_out(0.0, -0.3, pose(3.2, -0.1))[1] == pytest.approx(0.0, abs=1e-9)
+    # In flight, 0.05 m right of its line (flying -x) and 0.15 m beside a box's face that
+    # reaches to 0.1 m of the line: the pull back toward the line closes on the face
+    # without the map's box, not with it.
+    wide = _hall_with(((3.0, -0.9), (3.5, -0.1)), 1.4)
+
     def closing(known):
-        ctrl = FlightController(plan(m, "a", "b"), known=known)
-        cmd = ctrl.step(pose(3.1, 0.03, yaw=180.0), seen(3, 3, 3), 0.0)
-        return cmd.vy  # (body → map at yaw 180°: -vy toward -y, the face)
-    assert closing(None) > 0.01
-    assert closing(known) == pytest.approx(0.0, abs=1e-9)
+        ctrl = FlightController(plan(wide, "a", "b"), known=known)
+        cmd = ctrl.step(pose(3.2, 0.05, yaw=180.0), seen(3, 3, 3), 0.0)
+        return cmd.vy  # (body → map at yaw 180°: +vy toward -y, the face)
+    assert closing(None) > 0.02
+    assert closing(MapObstacles(wide, 1.0)) > 0.02  # (off by default)
+    assert closing(MapObstacles(wide, 1.0, keep_gain=1.0)) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_the_correction_spread_tells_a_failing_estimate_from_a_drifting_one():

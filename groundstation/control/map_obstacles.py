@@ -9,9 +9,9 @@ from the (corrected) estimate. The walls are left to the reading: the corridor's
 are in every side window, and a drifted estimate would put them where they are not.
 
 Out of the camera's view the readings say nothing, and a return to the centre line after
-avoiding slides the drone sideways: ``keep_out`` takes out of the velocity what closes on a
-map box nearer than ``keep_m`` (mission 10, 1-based, of the eighteenth session: back toward the
-line past a box at the lab's wall, into its corner 57° off the camera's axis).
+avoiding slides the drone sideways: ``keep_out`` caps the velocity's part toward a map box by
+the distance left to it (mission 10, 1-based, of the eighteenth session: back toward the line
+past a box at the lab's wall, into its corner 57° off the camera's axis).
 """
 from __future__ import annotations
 
@@ -42,10 +42,11 @@ def camera_xy(pose: Pose, forward_m: float) -> np.ndarray:
 class MapObstacles:
     def __init__(self, m: CorridorMap, height: float, hfov_deg: float = 90.0,
                  forward_m: float = 0.03, rays: int = 9, reach: float = 5.0,
-                 keep_m: float = 0.35):
+                 stop_m: float = 0.2, keep_gain: float = 0.0):
         self.lo = np.array([ob.min for ob in m.obstacles if ob.height > height], float)
         self.hi = np.array([ob.max for ob in m.obstacles if ob.height > height], float)
-        self.forward_m, self.reach, self.keep_m = forward_m, reach, keep_m
+        self.forward_m, self.reach = forward_m, reach
+        self.stop_m, self.keep_gain = stop_m, keep_gain
         self.fans = window_fans(hfov_deg, rays)
 
     def ranges(self, pose: Pose) -> tuple[float, float, float]:
@@ -75,18 +76,22 @@ class MapObstacles:
                        right=min(d.right, right))
 
     def keep_out(self, wx: float, wy: float, pose: Pose) -> tuple[float, float]:
-        """The map-frame velocity (``wx``, ``wy``) less what closes on any map box whose
-        nearest point is within ``keep_m`` of the drone's centre."""
-        if not len(self.lo):
+        """The map-frame velocity (``wx``, ``wy``) with its speed toward each map box's
+        nearest point capped at ``keep_gain`` × (distance − ``stop_m``): nothing at
+        ``stop_m``, 0.4 m/s at 0.6 m (the drone's own stopping distance and the estimate's
+        error both need the room). ``keep_gain`` 0 (the default) leaves the velocity alone:
+        no safer over 100 held-out missions (docs/flight.md, eighteenth session)."""
+        if not len(self.lo) or self.keep_gain <= 0.0:
             return wx, wy
         p = np.array([pose.x, pose.y])
         for near in np.clip(p, self.lo, self.hi):  # each box's nearest point
             gap = near - p
             dist = float(np.hypot(*gap))
-            if dist >= self.keep_m or dist < 1e-6:
+            if dist < 1e-6:
                 continue
             u = gap / dist
             closing = wx * u[0] + wy * u[1]
-            if closing > 0:
-                wx, wy = wx - closing * u[0], wy - closing * u[1]
+            allowed = max(0.0, self.keep_gain * (dist - self.stop_m))
+            if closing > allowed:
+                wx, wy = wx - (closing - allowed) * u[0], wy - (closing - allowed) * u[1]
         return wx, wy

@@ -6,7 +6,8 @@ off), so the ground station keeps a map-frame correction of it, fixed from what 
 The correction is ``a + c·D``: a shift ``a`` and a scale error ``c`` times ``D``, how far the
 estimate has moved since take-off. A three-state Kalman filter holds (a, c): the shift's
 uncertainty grows with distance flown (the random walk), the scale's does not, so a fix after
-a turn, which tells how far the last leg really was, also corrects every metre flown after it.
+a turn, which tells how far the last leg really was, could also correct every metre flown
+after it.
 
 Three kinds of fix, each a distance NSIDORA reads against the one the map gives from the
 corrected estimate:
@@ -14,6 +15,9 @@ corrected estimate:
 - an opening in a side wall (``_mouth``): along the leg, the frame a side window's reading
   jumps from the wall to the far side of a corridor's mouth or a room;
 - a wall facing the camera (``_facing_wall``, off: it lost missions).
+The scale state and the openings are off by default (``scale_std=0``, ``mouths=False``): they
+fixed the drift misses they were made for and lost as many missions elsewhere
+(docs/flight.md). With ``scale_std=0`` the filter is the two-state one of before.
 Readings much nearer than the map's walls are a box or a person and are left out, as are
 readings while the drone moves fast or turns quickly (the frame and the pose would disagree).
 """
@@ -40,7 +44,10 @@ class RelocaliseConfig:
     reading_std_m: float = 0.35  # one reading's error, inflated: successive frames share it
     walk_per_m: float = 0.004  # m² of position variance per metre flown (the random walk,
     # inflated: a failing Flow deck must move the correction fast, see safety.py)
-    scale_std: float = 0.02  # the Flow deck's scale error, before any fix
+    # The Flow deck's scale error, before any fix; 0 leaves it out (the default: with 0.02
+    # and ``mouths``, 92/100 with 8 collisions on the held-out seed 1, against 94 with 6
+    # without; docs/flight.md, eighteenth session).
+    scale_std: float = 0.0
     start_std_m: float = 0.05  # at take-off, on the place it starts from
     facing_deg: float = 12.0  # the wall's nearest point within this of the camera's axis
     gate_m: float = 0.45  # innovations larger than this (or 2.5 σ) are something else
@@ -54,8 +61,9 @@ class RelocaliseConfig:
     side_agree_m: float = 0.25  # the two walls' cross-tracks must agree this well
     side_yaw_deg: float = 15.0  # flying this close to the leg's direction
     side_clear_m: float = 0.0  # the centre window must read this far: nothing ahead
-    # Fix along the leg where a side wall gives way to an opening (``_mouth``).
-    mouths: bool = True
+    # Fix along the leg where a side wall gives way to an opening (``_mouth``; off, as
+    # ``scale_std``: it turned the three drift misses of seed 0 into landings, and no more).
+    mouths: bool = False
     mouth_std_m: float = 0.15  # where the jump is seen: a frame or two late, yaw a few ° off
     mouth_search_m: float = 1.0  # the map's jump must lie this near the estimate
     wall_frames: int = 3  # frames on the wall ...
