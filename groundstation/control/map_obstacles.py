@@ -9,9 +9,11 @@ from the (corrected) estimate. The walls are left to the reading: the corridor's
 are in every side window, and a drifted estimate would put them where they are not.
 
 Out of the camera's view the readings say nothing, and a return to the centre line after
-avoiding slides the drone sideways: ``keep_out`` caps the velocity's part toward a map box by
-the distance left to it (mission 10, 1-based, of the eighteenth session: back toward the line
-past a box at the lab's wall, into its corner 57° off the camera's axis).
+avoiding slides the drone sideways: ``keep_out`` can cap the velocity's part toward a map box
+by the distance left to it (one run's mission 10, eighteenth session: back toward the line
+past a box at the lab's wall, into its corner 57° off the camera's axis). Opt-in
+(``keep_gain``): with it, and the opt-in re-localisation of that session, 100 held-out
+missions were no safer (docs/flight.md).
 """
 from __future__ import annotations
 

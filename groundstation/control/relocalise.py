@@ -60,7 +60,6 @@ class RelocaliseConfig:
     side_std_m: float = 0.3  # one cross-track measurement's error, inflated likewise
     side_agree_m: float = 0.25  # the two walls' cross-tracks must agree this well
     side_yaw_deg: float = 15.0  # flying this close to the leg's direction
-    side_clear_m: float = 0.0  # the centre window must read this far: nothing ahead
     # Fix along the leg where a side wall gives way to an opening (``_mouth``; off, as
     # ``scale_std``: it turned the three drift misses of seed 0 into landings, and no more).
     mouths: bool = False
@@ -117,8 +116,8 @@ class Relocaliser:
         self._seen_t: float | None = None
         self.mouth_fixes = 0  # along-the-leg fixes where a side wall opened
         self._history: deque[tuple[float, float, float]] = deque()  # (t, offset) after fixes
-        # Per side (left, right): (reading, x, y) of the last frames, and metres flown since
-        # that side's last fix at an opening.
+        # Per side (left, right): (reading, x, y, yaw) of the last frames, and metres flown
+        # since that side's last fix at an opening.
         n = config.wall_frames + config.open_frames
         self._sides: tuple[deque, deque] = (deque(maxlen=n), deque(maxlen=n))
         self._since_mouth = [math.inf, math.inf]
@@ -209,10 +208,6 @@ class Relocaliser:
         cross-tracks apart), and NSIDORA's bias on walls, the same on both sides, cancels."""
         cfg = self.cfg
         if any(d.people[0::2]) or not (math.isfinite(d.left) and math.isfinite(d.right)):
-            return False
-        # A box or person ahead also fills the side windows' inner columns, and one side's
-        # reading can then agree with the other's by chance (lab 49: 0.2 m off, beside a box).
-        if d.centre < cfg.side_clear_m:
             return False
         (x0, y0), (x1, y1) = leg.start.xy, leg.end.xy
         h = math.atan2(y1 - y0, x1 - x0)
