@@ -136,7 +136,10 @@ class Relocaliser:
     @property
     def offset(self) -> np.ndarray:
         """Metres added to the estimate at the last pose."""
-        return self.state[:2] + self.state[2] * self._D
+        return self._offset_at(self._D)
+
+    def _offset_at(self, displacement: np.ndarray) -> np.ndarray:
+        return self.state[:2] + self.state[2] * displacement
 
     @property
     def scale_error(self) -> float:
@@ -149,7 +152,7 @@ class Relocaliser:
         return np.array([pose.x, pose.y]) - self._origin
 
     def correct(self, pose: Pose) -> Pose:
-        o = self.state[:2] + self.state[2] * self._displacement(pose)
+        o = self._offset_at(self._displacement(pose))
         return replace(pose, x=pose.x + float(o[0]), y=pose.y + float(o[1]))
 
     def _fix(self, h: np.ndarray, innovation: float, std: float, gate=None) -> bool:
