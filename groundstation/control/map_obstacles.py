@@ -35,6 +35,16 @@ def window_fans(hfov_deg: float = 90.0, rays: int = 9) -> tuple[np.ndarray, ...]
             np.linspace(-edge, 0.0, rays))
 
 
+def cap_closing(wx: float, wy: float, ux: float, uy: float,
+                allowed: float = 0.0) -> tuple[float, float]:
+    """The velocity (``wx``, ``wy``) with its part along the unit (``ux``, ``uy``) cut to at
+    most ``allowed`` m/s; the rest kept."""
+    closing = wx * ux + wy * uy
+    if closing <= allowed:
+        return wx, wy
+    return wx - (closing - allowed) * ux, wy - (closing - allowed) * uy
+
+
 def camera_xy(pose: Pose, forward_m: float) -> np.ndarray:
     """Where the camera is on the map: ``forward_m`` ahead of the drone's centre."""
     yaw = math.radians(pose.yaw)
@@ -91,9 +101,6 @@ class MapObstacles:
             dist = float(np.hypot(*gap))
             if dist < 1e-6:
                 continue
-            u = gap / dist
-            closing = wx * u[0] + wy * u[1]
-            allowed = max(0.0, self.keep_gain * (dist - self.stop_m))
-            if closing > allowed:
-                wx, wy = wx - (closing - allowed) * u[0], wy - (closing - allowed) * u[1]
+            wx, wy = cap_closing(wx, wy, *(gap / dist),
+                                 max(0.0, self.keep_gain * (dist - self.stop_m)))
         return wx, wy

@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..types import Pose, WindowDistances
-from .map_obstacles import camera_xy, window_fans
+from .map_obstacles import camera_xy, cap_closing, window_fans
 from .route import wrap
 
 
@@ -109,8 +109,5 @@ class PersonMemory:
             if dist >= self.keep_m or dist < 1e-6 or \
                     abs(math.degrees(wrap(math.atan2(dy, dx) - yaw))) < self.hfov_deg / 2:
                 continue
-            ux, uy = dx / dist, dy / dist
-            closing = wx * ux + wy * uy
-            if closing > 0:
-                wx, wy = wx - closing * ux, wy - closing * uy
+            wx, wy = cap_closing(wx, wy, dx / dist, dy / dist)
         return wx, wy

@@ -32,6 +32,7 @@ import numpy as np
 from ..maps import CorridorMap, free_distance, free_rectangles
 from ..planner import Leg
 from ..types import Pose, WindowDistances
+from .map_obstacles import window_fans
 from .route import wrap
 
 
@@ -120,6 +121,7 @@ class Relocaliser:
         # since that side's last fix at an opening.
         n = config.wall_frames + config.open_frames
         self._sides: tuple[deque, deque] = (deque(maxlen=n), deque(maxlen=n))
+        self._fans = window_fans(config.hfov_deg, 7)  # left, centre, right windows' rays
         self._since_mouth = [math.inf, math.inf]
 
     def spread(self, now: float, window_s: float) -> float:
@@ -212,14 +214,11 @@ class Relocaliser:
         cfg = self.cfg
         if any(d.people[0::2]) or not (math.isfinite(d.left) and math.isfinite(d.right)):
             return False
-        (x0, y0), (x1, y1) = leg.start.xy, leg.end.xy
-        h = math.atan2(y1 - y0, x1 - x0)
-        psi = wrap(yaw - h)
+        psi, _, n = _leg_frame(leg, yaw)
         if abs(math.degrees(psi)) > cfg.side_yaw_deg:
             return False
         edge, half = math.radians(cfg.hfov_deg / 2), leg.width / 2
-        n = np.array([-math.sin(h), math.cos(h)])  # the leg's left
-        cross = float(n @ (np.array([px, py]) - np.array([x0, y0])))
+        cross = float(n @ (np.array([px, py]) - np.array(leg.start.xy)))
         # The map must show the same from here: plain side walls at the window's edges,
         # nothing nearer inside either window (a corridor's mouth, a room, an end wall).
         for sign, wall in ((1, half - cross), (-1, half + cross)):
@@ -248,12 +247,8 @@ class Relocaliser:
         opening (past 2 m, where NSIDORA stops), within a frame or two. Where the map shows
         that jump, within ``mouth_search_m`` of the estimate, is where the drone really was."""
         cfg = self.cfg
-        (x0, y0), (x1, y1) = leg.start.xy, leg.end.xy
-        h = math.atan2(y1 - y0, x1 - x0)
-        psi = wrap(yaw - h)
+        psi, u, n = _leg_frame(leg, yaw)
         straight = abs(math.degrees(psi)) <= cfg.side_yaw_deg
-        u = np.array([math.cos(h), math.sin(h)])
-        n = np.array([-u[1], u[0]])  # the leg's left
         edge = math.radians(cfg.hfov_deg / 2)
         taken = False
         for k, (sign, reading, person) in enumerate(((1, d.left, d.people[0]),
@@ -262,20 +257,20 @@ class Relocaliser:
             frames.append((reading if straight and not person else math.nan, px, py, yaw))
             if len(frames) < frames.maxlen or self._since_mouth[k] < cfg.mouth_every_m:
                 continue
-            wall, opened = list(frames)[:cfg.wall_frames], list(frames)[cfg.wall_frames:]
+            seen = list(frames)
+            wall, opened = seen[:cfg.wall_frames], seen[cfg.wall_frames:]
             near = float(np.median([f[0] for f in wall]))  # (the last may be rising)
             if not (near < cfg.wall_read_m and all(
                     f[0] >= max(near + cfg.jump_m, cfg.wall_read_m) for f in opened)):
                 continue  # (NaN, a turn or a person, fails both)
             # Flown past the edge, not turned past it: a camera swinging round a corner sees
             # the wall give way too (office 30: 0.34 m the wrong way, into the end wall).
-            yaws = [f[3] for f in frames]
-            forward = (np.array(frames[-1][1:3]) - np.array(frames[0][1:3])) @ u
-            if max(abs(wrap(a - yaw)) for a in yaws) > math.radians(cfg.mouth_turn_deg) or \
+            forward = (np.array(seen[-1][1:3]) - np.array(seen[0][1:3])) @ u
+            if max(abs(wrap(f[3] - yaw)) for f in seen) > math.radians(cfg.mouth_turn_deg) or \
                     forward < cfg.mouth_forward_m:
                 continue
             _, fx, fy, _ = opened[0]  # the first frame past the edge
-            shift = self._jump(fx, fy, yaw, sign * edge, u)
+            shift = self._jump(fx, fy, yaw, self._fans[0 if sign > 0 else 2], u)
             if shift is None:
                 continue
             # Where the edge ray passes the edge depends on how far the wall is beside the
@@ -291,13 +286,14 @@ class Relocaliser:
             taken = True
         return taken
 
-    def _jump(self, x: float, y: float, yaw: float, angle: float, u: np.ndarray,
+    def _jump(self, x: float, y: float, yaw: float, fan: np.ndarray, u: np.ndarray,
               step: float = 0.02) -> float | None:
-        """Metres along ``u`` from (x, y) to the nearest point where the map's ray at
-        ``angle`` (from the camera's axis) passes from a wall in reading range to 0.8 m
-        further or more, the whole window open beyond it; None where there is none within
-        ``mouth_search_m``."""
+        """Metres along ``u`` from (x, y) to the nearest point where the map's ray at the
+        outer edge of a side window (``fan``: its rays, from the camera's axis) passes from a
+        wall in reading range to 0.8 m further or more, the whole window open beyond it;
+        None where there is none within ``mouth_search_m``."""
         cfg = self.cfg
+        angle = float(fan[np.argmax(np.abs(fan))])
         reach = cfg.wall_read_m + 1.5
         shifts = np.arange(-cfg.mouth_search_m, cfg.mouth_search_m + step / 2, step)
         r = np.array([self._window.cast(x + t * u[0], y + t * u[1], yaw, angle, reach)
@@ -306,7 +302,6 @@ class Relocaliser:
         for i in sorted(jumps, key=lambda i: abs(shifts[i])):
             t = float(shifts[i] + step / 2)
             beyond = x + (t + 0.1) * u[0], y + (t + 0.1) * u[1]
-            fan = np.linspace(0.0, angle, 7)  # the window's rays on that side
             if min(self._window.cast(*beyond, yaw, a, reach) for a in fan) > cfg.wall_read_m + 0.3:
                 return t
         return None
@@ -331,3 +326,11 @@ class Relocaliser:
             return False
         self.fixes += 1
         return True
+
+
+def _leg_frame(leg: Leg, yaw: float) -> tuple[float, np.ndarray, np.ndarray]:
+    """The yaw off ``leg``'s direction (rad), and that direction and its left as unit rows."""
+    (x0, y0), (x1, y1) = leg.start.xy, leg.end.xy
+    h = math.atan2(y1 - y0, x1 - x0)
+    u = np.array([math.cos(h), math.sin(h)])
+    return wrap(yaw - h), u, np.array([-u[1], u[0]])
