@@ -157,6 +157,37 @@ class CorridorMap:
         outside them all."""
         return max(f.clearance(x, y) for f in (*self.corridors, *self.rooms))
 
+    def clearances(self, xs, ys) -> np.ndarray:
+        """``clearance`` at many points at once (arrays), the same numbers: every point
+        against every corridor and room in one pass (the follower checks lines of sight
+        point by point on the latency path)."""
+        xs, ys = np.asarray(xs, float)[..., None], np.asarray(ys, float)[..., None]
+        (x0, y0, ux, uy, half, length), (cx, cy, hx, hy) = self._feature_arrays()
+        along = (xs - x0) * ux + (ys - y0) * uy
+        across = -(xs - x0) * uy + (ys - y0) * ux
+        best = np.minimum(np.minimum(half - np.abs(across), half + along),
+                          length + half - along)
+        if len(cx):
+            rooms = np.minimum(hx - np.abs(xs - cx), hy - np.abs(ys - cy))
+            best = np.concatenate([best, rooms], axis=-1)
+        return best.max(axis=-1)
+
+    def _feature_arrays(self):
+        key = (len(self.corridors), len(self.rooms))
+        cached = getattr(self, "_features", None)
+        if cached is None or cached[0] != key:
+            rows = []
+            for c in self.corridors:
+                (x0, y0), (x1, y1) = c.ends
+                length = c.length
+                ux, uy = ((x1 - x0) / length, (y1 - y0) / length) if length > 0 else (1.0, 0.0)
+                rows.append((x0, y0, ux, uy, c.width / 2, length))
+            rooms = [(r.center[0], r.center[1], r.size[0] / 2, r.size[1] / 2) for r in self.rooms]
+            cached = self._features = (key, tuple(np.array(v, float) for v in zip(*rows)),
+                                       tuple(np.array(v, float) for v in zip(*rooms))
+                                       if rooms else tuple(np.empty(0) for _ in range(4)))
+        return cached[1], cached[2]
+
     def bounds(self) -> tuple[float, float, float, float]:
         xs, ys = [], []
         for c in self.corridors:

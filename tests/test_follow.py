@@ -320,6 +320,43 @@ def test_follower_flies_straight_to_the_farthest_trail_point_in_a_clear_line():
     assert no_map._trail_ahead(_pose(x=2.0))[0] == (3.0, 0.0)
 
 
+def _l_clearance(x, y):
+    """Metres to the walls of ``_l_corridor``'s two corridors (the deeper one)."""
+    east = min(0.6 - abs(y), x + 1, 5.6 - x)
+    north = min(0.6 - abs(x - 5.0), y + 0.6, 10 - y)
+    return max(east, north)
+
+
+def test_follower_closes_in_before_the_person_turns_a_corner_out_of_sight():
+    """The L corridor: the person walks east at 1 m/s to 0.2 m short of the corner's middle,
+    2 m ahead of the drone. Where the corridor turns, they will be round the corner in a
+    second, hidden by its inner wall: the drone closes in to ``corner_distance`` at once (2 m
+    behind, it would see them again only 2 s later). In a straight corridor it keeps 2 m."""
+    def run(free, clearance, ranges):
+        f = PersonFollower(FollowConfig(feed_forward=False), free=free, clearance=clearance)
+        for k, rng in enumerate(ranges):
+            t = 0.1 * k
+            cmd = f.step(_pose(x=2.8, t=t), _track(t, rng, 0.0), None, t)
+        return cmd
+
+    def straight(x, y):
+        return -0.6 <= y <= 0.6 and -1 <= x <= 60
+
+    away = [1.1 + 0.1 * k for k in range(10)]  # ends 2 m ahead, 0.2 m short of the turn
+    corner = run(_l_corridor, _l_clearance, away)
+    plain = run(straight, lambda x, y: 0.6 - abs(y), away)
+    assert plain.vx < 0.1  # at the set distance (the smoothed range a little short)
+    assert corner.vx - plain.vx == pytest.approx(2.0 - FollowConfig().corner_distance, abs=0.1)
+
+
+def test_follower_creeps_past_something_near_ahead_beside():
+    """A side window reading in the danger zone (the inner corner of a turn being cut):
+    no faster than the creep, and pushed away from it."""
+    f = PersonFollower()
+    cmd = f.step(_pose(), _track(0.0, 4.0, 0.0), WindowDistances(0.0, 0.3, 2.0, 2.0), 0.0)
+    assert cmd.vx <= FollowConfig().slow_speed + 1e-9 and cmd.vy < 0
+
+
 def test_follower_does_not_fly_into_a_wall_a_misread_window_pushes_it_to():
     """1.2 m corridor along x; the drone 0.45 m left of its axis (0.15 m from the wall);
     the right window misreads near, which pushes the drone left, into the wall."""
@@ -401,3 +438,4 @@ def test_the_obstacle_network_reads_a_frame_after_the_people_pipeline():
 
     asyncio.run(main())
     assert order == [(w, k) for k in range(3) for w in ("track", "obstacles")]
+

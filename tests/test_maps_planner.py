@@ -228,3 +228,9 @@ def test_clearance_is_the_distance_to_the_nearest_wall_and_agrees_with_is_free()
     for x, y in zip(rng.uniform(lo_x, hi_x, 300), rng.uniform(lo_y, hi_y, 300)):
         for margin in (0.0, 0.25):
             assert m.is_free(x, y, margin) == (m.clearance(x, y) >= margin)
+    # Many points at once (the follower's lines of sight): the same numbers, to the bit.
+    for path in ("lab.yaml", "ring.yaml", "office.yaml"):
+        m = load_map(path)
+        lo_x, lo_y, hi_x, hi_y = m.bounds()
+        xs, ys = rng.uniform(lo_x - 1, hi_x + 1, 500), rng.uniform(lo_y - 1, hi_y + 1, 500)
+        assert list(m.clearances(xs, ys)) == [m.clearance(x, y) for x, y in zip(xs, ys)]

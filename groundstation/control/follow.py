@@ -14,13 +14,21 @@ How, and why:
   reads from the crop. A person who turns towards the drone slows it at once, before the
   range has shrunk; one walking away is followed without the steady lag a proportional loop
   alone keeps (speed / gain: 1.4 m at 1.1 m/s).
+- Round a corner the person is hidden until the drone reaches it; 2 m behind, that is a
+  second or two of the walk out of view at every turn. Where the person's walk (on along
+  the corridor, as for a lost person below) will be out of the drone's line of sight on
+  the map in ``corner_ahead_s``, and further away, the drone closes in to
+  ``corner_distance`` before they turn it.
 - Yaw turns the camera onto the person (proportional to the box's bearing).
 - Obstacles: anything in a window nearer than the person is an obstacle; in the danger zone
   forward motion stops and the drone slides away from the nearer side.
 - Walls on the map: where the velocity asked would take the drone within ``wall_m`` of a
   wall in ``wall_tau`` seconds (and nearer than it is now), it is turned up to 60° off
   along the wall, or slowed, or stopped: the readings can be wrong (a misread side window
-  pushed it into a corridor's wall) and the map is not.
+  pushed it into a corridor's wall) and the map is not. The estimate is: the follow flight
+  has no re-localiser, and after 20–30 m the Flow deck's is 0.2–0.3 m off, so the margin
+  is 0.4 m; a side window reading in the danger zone (an inner corner being cut) also
+  slows the drone to a creep.
 - Backwards (a person walking at the drone) is limited to ``back_max``: the camera does not
   see behind; people step aside for a hovering drone.
 - Lost (no detection for ``lost_after_s``): for ``predict_s``, follow where the person
@@ -34,6 +42,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from ..types import PersonTrack, Pose, WindowDistances
 from .route import wrap
@@ -70,8 +80,11 @@ class FollowConfig:
     slow: float = 1.0  # m, an obstacle nearer than this (and than the person) slows the drone
     slow_speed: float = 0.3  # m/s
     open_bearing: float = 15.0  # deg: a person seen whole this near the axis opens the way
-    wall_m: float = 0.25  # m kept from the map's walls ...
+    wall_m: float = 0.4  # m kept from the map's walls (by the drifting estimate) ...
     wall_tau: float = 0.5  # s ... by where the velocity would take the drone in this time
+    corner_distance: float = 1.0  # m kept while the person is about to walk out of sight ...
+    corner_ahead_s: float = 1.2  # s ... round a corner: where they will be this soon is hidden
+    sight_m: float = 0.1  # m a line of sight keeps from the map's walls
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,11 +101,13 @@ class FollowCommand:
 class PersonFollower:
     """``free(x, y)``: whether a map point is open floor (the corridor map's test, with a
     margin): trail points a bad range puts inside a wall are not flown to. ``clearance(x,
-    y)``: metres from a map point to the nearest wall (``CorridorMap.clearance``)."""
+    y)``: metres from a map point to the nearest wall (``CorridorMap.clearance``);
+    ``clearances``, the same for arrays of points (``CorridorMap.clearances``), if given."""
 
-    def __init__(self, config: FollowConfig = FollowConfig(), free=None, clearance=None):
+    def __init__(self, config: FollowConfig = FollowConfig(), free=None, clearance=None,
+                 clearances=None):
         self.cfg = config
-        self.free, self.clearance = free, clearance
+        self.free, self.clearance, self.clearances = free, clearance, clearances
         self.range: float | None = None
         self.trail: list[tuple[float, float]] = []  # map frame, oldest first; last = the person
         self._last_bearing = 0.0
@@ -173,15 +188,15 @@ class PersonFollower:
         if self._pos is None:
             return None
         if self._path_from != self._pos[0]:  # walked out once per sighting, then looked up
-            self._path_from, self._path = self._pos[0], self._walk_on()
+            self._path_from, self._path = self._pos[0], self._walk_on(self.cfg.predict_max_m)
         vx, vy = self._last_vel
         k = int(min(max(math.hypot(vx, vy), 0.6) * lost_s, self.cfg.predict_max_m) / PATH_STEP_M)
         return self._path[min(k, len(self._path) - 1)]
 
-    def _walk_on(self) -> list[tuple[float, float]]:
-        """The walk from the last sighting, ``PATH_STEP_M`` a point: straight on while the next
-        metre and a half is open floor, else the turn with the longest open run ahead (the
-        way the corridor goes on); a dead end ends it."""
+    def _walk_on(self, most_m: float) -> list[tuple[float, float]]:
+        """The walk from the last sighting, ``PATH_STEP_M`` a point, ``most_m`` long at most:
+        straight on while the next metre and a half is open floor, else the turn with the
+        longest open run ahead (the way the corridor goes on); a dead end ends it."""
         _, x, y = self._pos
         vx, vy = self._last_vel
         if math.hypot(vx, vy) >= self.cfg.moving_min:
@@ -190,7 +205,7 @@ class PersonFollower:
             heading = math.atan2(self._heading_xy[1], self._heading_xy[0])
         else:
             return [(x, y)]  # standing still: where they were
-        steps = int(self.cfg.predict_max_m / PATH_STEP_M)
+        steps = int(most_m / PATH_STEP_M)
         if self.free is None:  # no map: straight on
             return [(x + k * PATH_STEP_M * math.cos(heading),
                      y + k * PATH_STEP_M * math.sin(heading)) for k in range(steps + 1)]
@@ -224,6 +239,33 @@ class PersonFollower:
         n = max(1, int(math.dist(a, b) / 0.15))
         return all(self.free(a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n)
                    for k in range(1, n + 1))
+
+    def _keeps(self, a, b, margin: float) -> bool:
+        """Whether the line a → b keeps ``margin`` from the map's walls (every 0.1 m)."""
+        n = max(1, int(math.dist(a, b) / 0.1))
+        if self.clearances is not None:  # all the points at once (the same numbers)
+            k = np.arange(1, n, dtype=float)
+            return bool((self.clearances(a[0] + (b[0] - a[0]) * k / n,
+                                         a[1] + (b[1] - a[1]) * k / n) >= margin).all())
+        return all(self.clearance(a[0] + (b[0] - a[0]) * k / n,
+                                  a[1] + (b[1] - a[1]) * k / n) >= margin
+                   for k in range(1, n))
+
+    def _in_sight(self, a, b) -> bool:
+        return self._keeps(a, b, self.cfg.sight_m)
+
+    def _hiding_soon(self, pose: Pose) -> bool:
+        """Whether the person, on along their walk for ``corner_ahead_s``, will be out of the
+        drone's line of sight on the map, further away: about to turn a corner. (Someone
+        walking back at the drone is never a reason to close in: unseen1218 walk 205, a
+        dead end's turn, the drone flew into them.)"""
+        if self.free is None or self.clearance is None or self._pos is None:
+            return False
+        pace = max(self.walking_speed(), 0.6)
+        walk = self._walk_on(pace * self.cfg.corner_ahead_s)
+        here = (pose.x, pose.y)
+        return math.dist(here, walk[-1]) > math.dist(here, walk[0]) and \
+            not self._in_sight(here, walk[-1])
 
     def _farthest_clear(self, here, points) -> int:
         """The index of the farthest of ``points`` the drone can fly to in a straight line
@@ -273,7 +315,11 @@ class PersonFollower:
         point, length = self._trail_ahead(pose)
         ff, walked = 0.0, False
         if visible:
-            speed = cfg.range_gain * (length - cfg.distance) if point is not None else 0.0
+            # Round a corner the person is hidden until the drone reaches it: 2 m behind,
+            # that is 2 s of a walk out of sight (issue 5's walks below 90 % in view were
+            # that, corner by corner). Close in before they turn it.
+            distance = cfg.corner_distance if self._hiding_soon(pose) else cfg.distance
+            speed = cfg.range_gain * (length - distance) if point is not None else 0.0
             walk = self._smoothed_heading(track, yaw)
             if cfg.feed_forward and walk is not None and len(self.trail) >= 1 and \
                     self.walking_speed() >= cfg.moving_min:
@@ -297,7 +343,10 @@ class PersonFollower:
                 # Following where they should be, as if seen: at the set distance and their pace.
                 point, length = phantom
                 pace = min(cfg.walk_max, max(0.6, math.hypot(*self._last_vel)))
-                speed = max(0.0, cfg.range_gain * (length - cfg.distance) + pace) \
+                hidden = self.clearance is not None and \
+                    not self._in_sight((pose.x, pose.y), target)
+                distance = cfg.corner_distance if hidden else cfg.distance
+                speed = max(0.0, cfg.range_gain * (length - distance) + pace) \
                     if length > cfg.reached_m else 0.0
             else:
                 # On to the last sighting at the person's walking pace, never faster than
@@ -361,6 +410,11 @@ class PersonFollower:
                 vy -= cfg.side_push
             if right < cfg.danger and right < person_near:
                 vy += cfg.side_push
+            if min(left, right) < cfg.danger and min(left, right) < person_near:
+                # Something that near ahead-beside: the inner corner of a turn being cut (ring
+                # walk 5: at 1 m/s past a corner read at 0.25 m, into it, the estimate 0.25 m
+                # off), a person stepped aside. No faster than a creep past it.
+                vx = min(vx, cfg.slow_speed)
         if self.clearance is not None:
             vx, vy = self._within_walls(pose, vx, vy)
         yaw_rate = max(-cfg.yaw_rate_max, min(cfg.yaw_rate_max, yaw_rate))
