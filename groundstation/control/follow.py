@@ -121,6 +121,7 @@ class PersonFollower:
         self._heading_t: float | None = None
         self._start: float | None = None
         self._open_t = -math.inf  # when the person was last seen whole near the axis
+        self._soon: tuple = (None, [])  # (what it was walked out from, the walk) for _hiding_soon
 
     # ------------------------------------------------------------ what was seen
     def _observe(self, pose: Pose, tr: PersonTrack) -> None:
@@ -261,8 +262,12 @@ class PersonFollower:
         dead end's turn, the drone flew into them.)"""
         if self.free is None or self.clearance is None or self._pos is None:
             return False
-        pace = max(self.walking_speed(), 0.6)
-        walk = self._walk_on(pace * self.cfg.corner_ahead_s)
+        # The walk changes with a sighting only; the control ticks between reuse it.
+        key = (self._pos, self._vel, self._last_vel, self._heading_xy, self._last_bearing)
+        if self._soon[0] != key:
+            pace = max(self.walking_speed(), 0.6)
+            self._soon = (key, self._walk_on(pace * self.cfg.corner_ahead_s))
+        walk = self._soon[1]
         here = (pose.x, pose.y)
         return math.dist(here, walk[-1]) > math.dist(here, walk[0]) and \
             not self._in_sight(here, walk[-1])
