@@ -68,12 +68,19 @@ class Corridor:
     def length(self) -> float:
         return math.dist(*self.ends)
 
-    def clearance(self, x: float, y: float) -> float:
-        """Metres from (x, y) to this corridor's nearest wall, negative outside (its floor
-        runs half a width past each end, to meet the corridors there)."""
+    @property
+    def axis(self) -> tuple[float, float, float, float]:
+        """(x0, y0, ux, uy): the first end and the unit vector toward the other."""
         (x0, y0), (x1, y1) = self.ends
         length = self.length
         ux, uy = ((x1 - x0) / length, (y1 - y0) / length) if length > 0 else (1.0, 0.0)
+        return x0, y0, ux, uy
+
+    def clearance(self, x: float, y: float) -> float:
+        """Metres from (x, y) to this corridor's nearest wall, negative outside (its floor
+        runs half a width past each end, to meet the corridors there)."""
+        x0, y0, ux, uy = self.axis
+        length = self.length
         along = (x - x0) * ux + (y - y0) * uy
         across = -(x - x0) * uy + (y - y0) * ux
         half = self.width / 2
@@ -176,12 +183,7 @@ class CorridorMap:
         key = (len(self.corridors), len(self.rooms))
         cached = getattr(self, "_features", None)
         if cached is None or cached[0] != key:
-            rows = []
-            for c in self.corridors:
-                (x0, y0), (x1, y1) = c.ends
-                length = c.length
-                ux, uy = ((x1 - x0) / length, (y1 - y0) / length) if length > 0 else (1.0, 0.0)
-                rows.append((x0, y0, ux, uy, c.width / 2, length))
+            rows = [(*c.axis, c.width / 2, c.length) for c in self.corridors]
             rooms = [(r.center[0], r.center[1], r.size[0] / 2, r.size[1] / 2) for r in self.rooms]
             cached = self._features = (key, tuple(np.array(v, float) for v in zip(*rows)),
                                        tuple(np.array(v, float) for v in zip(*rooms))
