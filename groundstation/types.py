@@ -123,3 +123,6 @@ class PersonTrack:
     source: str = ""
     cut_below: bool = False  # the box reaches the bottom of the picture (feet not seen)
     feet_angle: float | None = None  # rad below the camera's axis of the box's bottom edge
+    # From the box's width, when the picture cuts the box's top: a standing person's head
+    # leaves the picture only within about 1.2 m of a camera at 1 m.
+    width_range_m: float | None = None

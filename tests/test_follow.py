@@ -230,6 +230,48 @@ def test_follower_closes_in_on_a_person_walking_away_and_feed_forward_adds_their
     assert stray.feed_forward > 0
 
 
+def test_a_frame_stepped_on_several_ticks_counts_once():
+    once, thrice = PersonFollower(), PersonFollower()
+    for k in range(3):
+        t = k / 15  # frames at 15 fps, control ticks at 50 Hz between them
+        for f, n in ((once, 1), (thrice, 3)):
+            for i in range(n):
+                f.step(_pose(t=t + i * 0.02), _track(t, 2.0 + 0.5 * k, 0.0), None, t + i * 0.02)
+    assert thrice.range == pytest.approx(once.range)
+    k = FollowConfig().range_smoothing
+    second = 2.0 + k * 0.5
+    assert thrice.range == pytest.approx(second + k * (3.0 - second))  # smoothed per frame
+
+
+def test_one_range_far_off_is_doubted_until_it_repeats_or_time_has_passed():
+    f = PersonFollower()
+    for k in range(5):
+        f.step(_pose(t=k * 0.07), _track(k * 0.07, 2.0, 0.0), None, k * 0.07)
+    f.step(_pose(t=0.35), _track(0.35, 3.9, 0.0), None, 0.35)  # one bad box
+    assert f.range == pytest.approx(2.0)
+    f.step(_pose(t=0.42), _track(0.42, 2.1, 0.0), None, 0.42)
+    assert f.range == pytest.approx(2.0 + FollowConfig().range_smoothing * 0.1)
+    for k, t in enumerate((0.49, 0.56, 0.63)):  # the same far reading three frames running
+        f.step(_pose(t=t), _track(t, 3.9, 0.0), None, t)
+        assert (f.range == pytest.approx(3.9)) == (k == 2)
+    # After a second without a range (feet cut off, say) the person may well be 1 m further.
+    f.step(_pose(t=1.7), _track(1.7, 5.2, 0.0), None, 1.7)
+    assert f.range == pytest.approx(3.9 + FollowConfig().range_smoothing * 1.3)
+
+
+def test_a_person_cut_by_the_picture_is_taken_as_near_as_their_box_says():
+    f = PersonFollower()
+    for k in range(3):
+        f.step(_pose(t=k * 0.07), _track(k * 0.07, 2.6, 0.0), None, k * 0.07)
+    feet_cut = PersonTrack(0.21, 1, (100, 40, 150, 160), True, None, 0.0, None, cut_below=True)
+    f.step(_pose(t=0.21), feet_cut, None, 0.21)
+    assert f.range == pytest.approx(2.0)  # no nearer than the feet would show
+    head_cut = PersonTrack(0.28, 1, (60, 0, 200, 160), True, None, 0.0, None, cut_below=True,
+                           width_range_m=0.46)
+    cmd = f.step(_pose(t=0.28), head_cut, None, 0.28)
+    assert f.range == pytest.approx(0.46) and cmd.vx < 0  # backs away
+
+
 def test_follower_backs_off_slowly_and_stops_for_an_obstacle_before_the_person():
     f = PersonFollower()
     cmd = f.step(_pose(), _track(0.0, 0.8, 0.0), None, 0.0)

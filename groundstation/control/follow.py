@@ -8,6 +8,11 @@ How, and why:
   through the wall; the trail goes where the person could walk. With the map, it flies
   straight to the farthest trail point in a clear line (string pulling): it cuts the
   corners the person walked round, and a point it has overshot is not flown back to.
+- The range is smoothed frame by frame (a frame is taken once, however many control ticks
+  see it); one reading off by more than a third of it, beyond what the time since the last
+  reading allows, is doubted until three in a row agree: a bad box (a passer-by's legs) must
+  not make the person jump. A box the picture cuts gives no reading: feet cut off, the
+  person is no further than the set distance; head cut off too, as near as its width says.
 - Speed along the trail closes the error between the trail length (drone → person) and the
   set distance, plus, with ``feed_forward``, the person's own velocity: their walking speed
   (from how their position moved, smoothed) along the walking direction the heading network
@@ -64,6 +69,9 @@ class FollowConfig:
     walk_max: float = 1.8  # m/s, the most a walking speed estimate is believed
     speed_tau: float = 0.6  # s, smoothing of the person's velocity
     range_smoothing: float = 0.4  # of each new range reading taken
+    range_gate: float = 0.35  # a reading this far off the range (fraction of it) is doubted ...
+    range_gate_n: int = 3  # ... until this many in a row agree (a bad box, a passer-by)
+    range_rate: float = 2.5  # m/s the range may change between readings (walk + flight)
     heading_tau: float = 0.5  # s, averaging of the heading estimates
     moving_min: float = 0.3  # m/s: below this the person stands, nothing to feed forward
     ff_back_max: float = 0.3  # m/s the feed-forward may take off (walking at the drone)
@@ -112,6 +120,8 @@ class PersonFollower:
         self.trail: list[tuple[float, float]] = []  # map frame, oldest first; last = the person
         self._last_bearing = 0.0
         self._seen_t: float | None = None
+        self._doubted = 0  # range readings in a row far off the range
+        self._range_t = 0.0  # when the last range reading was taken
         self._pos: tuple[float, float, float] | None = None  # t, x, y of the person
         self._vel = (0.0, 0.0)
         self._last_vel = (0.0, 0.0)  # the person's velocity at the last sighting
@@ -125,8 +135,8 @@ class PersonFollower:
 
     # ------------------------------------------------------------ what was seen
     def _observe(self, pose: Pose, tr: PersonTrack) -> None:
-        if not tr.seen:
-            return
+        if not tr.seen or tr.t == self._seen_t:
+            return  # a prediction, or the frame the last tick already took
         self._seen_t = tr.t
         self._last_bearing = tr.bearing
         rng = tr.range_m
@@ -138,16 +148,35 @@ class PersonFollower:
             if 0.5 < ground < 10.0:
                 rng = ground
         if rng is None:
-            if tr.cut_below and self.range is not None:
+            if self.range is not None:
                 # Feet out of the picture: nearer than where they would show (about the set
-                # distance at cruise height), so never a reason to close in.
-                self.range = min(self.range, self.cfg.distance)
+                # distance at cruise height), so never a reason to close in. Head cut off,
+                # they are nearer still: the box's width says about how near (ring walk 0:
+                # a person turning back at the walk's end read 2.0 m at 0.4 m, and the drone
+                # landed on them). Not for the feet alone: a walker's box is wider than
+                # their shoulders, and read so a person at 2.4 m was 1.2-1.4 m.
+                if tr.cut_below:
+                    self.range = min(self.range, self.cfg.distance)
+                if tr.width_range_m is not None and tr.width_range_m < self.range:
+                    self.range = tr.width_range_m
+                    self._to_trail(*self._at(pose, tr))  # the way to them ends there
             return
+        if self.range is not None and abs(rng - self.range) > \
+                self.cfg.range_gate * self.range + self.cfg.range_rate * (tr.t - self._range_t):
+            # A person does not jump: one box off by a third (a passer-by's legs, a wall's
+            # edge) is not taken; a few in a row are (unseen4242 walk 200: one box read 3.9 m
+            # for 2.4, and the drone sped up past a walker; unseen77 walk 102: 0.8 m for 2.2,
+            # and the walk predicted from it turned back). Since the last reading taken, the
+            # range may have changed at up to ``range_rate`` (feet cut off give no reading).
+            self._doubted += 1
+            if self._doubted < self.cfg.range_gate_n:
+                return
+            self.range = None
+        self._doubted, self._range_t = 0, tr.t
         # Box heights are noisy (a detector's box, a stride): the range is smoothed.
         self.range = rng if self.range is None else \
             self.range + self.cfg.range_smoothing * (rng - self.range)
-        a = math.radians(pose.yaw) - tr.bearing
-        x, y = pose.x + self.range * math.cos(a), pose.y + self.range * math.sin(a)
+        x, y = self._at(pose, tr)
         if self._pos is not None and tr.t > self._pos[0]:
             dt = tr.t - self._pos[0]
             k = min(1.0, dt / self.cfg.speed_tau)
@@ -156,6 +185,14 @@ class PersonFollower:
                          self._vel[1] + k * (vy - self._vel[1]))
         self._pos = (tr.t, x, y)
         self._last_vel = self._vel
+        self._to_trail(x, y)
+
+    def _at(self, pose: Pose, tr: PersonTrack) -> tuple[float, float]:
+        """Where the person is on the map, at the range along the track's bearing."""
+        a = math.radians(pose.yaw) - tr.bearing
+        return pose.x + self.range * math.cos(a), pose.y + self.range * math.sin(a)
+
+    def _to_trail(self, x: float, y: float) -> None:
         if self.free is not None and not self.free(x, y):
             return  # a range that puts them inside a wall: not a place to fly to
         # A person walking back the way they came shortens the trail: points they have

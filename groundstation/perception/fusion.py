@@ -16,9 +16,8 @@ from ..types import WindowDistances
 from . import ObstacleModel
 from .heading import box_bearing
 from .nsidora import WINDOWS
-from .people import PersonDetector, range_from_box
+from .people import PersonDetector, range_from_box, range_from_width
 
-PERSON_WIDTH_M = 0.5  # shoulders and arms: the range from a box whose head or feet are cut
 # The network's windows as fractions of the picture's width (left, centre, right halves).
 SPANS = tuple((c0 / WINDOWS[-1][1], c1 / WINDOWS[-1][1]) for c0, c1 in WINDOWS)
 
@@ -27,10 +26,7 @@ def person_range(box, focal_px: float, image_height: int) -> float:
     """Metres to a person from their box: its height, or its width when the picture cuts it
     (near people fill it from top to bottom)."""
     r = range_from_box(box, focal_px, image_height)
-    if r is not None:
-        return r
-    x0, _, x1, _ = box
-    return focal_px * PERSON_WIDTH_M / max(x1 - x0, 1.0)
+    return r if r is not None else range_from_width(box, focal_px)
 
 
 def person_windows(box, width: int) -> tuple[bool, bool, bool]:

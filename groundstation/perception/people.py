@@ -34,6 +34,7 @@ from scipy.optimize import linear_sum_assignment
 from ..errors import UsageError
 
 PERSON_HEIGHT_M = 1.75  # what the range from a box's height assumes
+PERSON_WIDTH_M = 0.5  # shoulders and arms: the range from a box whose head or feet are cut
 
 
 @dataclass(frozen=True, slots=True)
@@ -486,6 +487,14 @@ def range_from_box(box, focal_px: float, image_height: int,
     return focal_px * person_height / (y1 - y0)
 
 
+def range_from_width(box, focal_px: float) -> float:
+    """Metres to a person from their box's width, assuming them facing the camera: for
+    boxes the picture cuts (near people fill it from top to bottom). Side-on they are
+    narrower, so this reads them further than they are."""
+    x0, _, x1, _ = box
+    return focal_px * PERSON_WIDTH_M / max(x1 - x0, 1.0)
+
+
 class PersonPerception:
     """Detector → tracker → heading of the followed person, on one frame: what the follow
     flight runs on its people thread. ``heading``: a HeadingEstimator or None (no
@@ -526,4 +535,5 @@ class PersonPerception:
             else math.atan((box[3] - image.shape[0] / 2) / self.focal_px)
         return PersonTrack(frame.t, tr.id, tuple(float(v) for v in box), seen, rng,
                            box_bearing(box, image.shape[1], self.focal_px), heading,
-                           self.name, box[3] >= image.shape[0] - 1, feet)
+                           self.name, box[3] >= image.shape[0] - 1, feet,
+                           range_from_width(box, self.focal_px) if box[1] <= 1 else None)
