@@ -309,6 +309,30 @@ def test_follower_trails_then_searches_when_the_person_is_lost():
     assert cmd.lost_s == pytest.approx(5.0)
 
 
+def test_a_person_lost_near_and_in_plain_sight_is_looked_for_at_a_creep():
+    """A wide hall: the person walks away east at 1 m/s, 40° right of the camera's axis, and
+    is lost. Three seconds on, where they should be is 3-4 m away either way; lost at 2.5 m
+    the drone chases it, lost at 0.9 m they were beside it, out of the picture, and it
+    creeps while it turns to look."""
+    def free(x, y):
+        return -5 <= x <= 30 and -5 <= y <= 5
+
+    def clearance(x, y):
+        return min(x + 5, 30 - x, y + 5, 5 - y)
+
+    def chase(rng):
+        f = PersonFollower(free=free, clearance=clearance)
+        for k in range(10):
+            t = 0.1 * k
+            f.step(_pose(t=t), _track(t, rng + 0.1 * k, 0.7, math.pi / 2), None, t)
+        return f.step(_pose(t=3.9), None, None, 3.9)
+
+    far, near = chase(1.6), chase(0.2)
+    assert far.state == near.state == TRAILING
+    assert math.hypot(far.vx, far.vy) > 1.0
+    assert math.hypot(near.vx, near.vy) <= FollowConfig().slow_speed + 1e-9
+
+
 def test_follower_looks_round_the_corner_a_person_walked_round():
     """An L-shaped corridor: east along y = 0, then north at x = 5. The person walks east to
     the corner and is lost there; the camera turns to where they should be (north, round the

@@ -39,7 +39,9 @@ How, and why:
 - Lost (no detection for ``lost_after_s``): for ``predict_s``, follow where the person
   should be by now (on from the last sighting at their pace, bending with the corridor as
   a walker does: a person lost at a corner is round it) as if it were them: along the trail
-  and on along that walk, at the set distance, the camera towards them. Then fly to where
+  and on along that walk, at the set distance, the camera towards them (at a creep where
+  they were lost nearer than ``near_lost_m`` with nothing of the map between: beside the
+  drone, out of the picture, not gone). Then fly to where
   they were last seen and sweep by yawing toward the side they left by; ``land_after_s``
   after the last sighting the flight lands.
 """
@@ -90,6 +92,8 @@ class FollowConfig:
     open_bearing: float = 15.0  # deg: a person seen whole this near the axis opens the way
     wall_m: float = 0.4  # m kept from the map's walls (by the drifting estimate) ...
     wall_tau: float = 0.5  # s ... by where the velocity would take the drone in this time
+    near_lost_m: float = 1.2  # m: a person lost nearer than this, in the map's line of sight,
+    # is looked for at a creep
     corner_distance: float = 1.0  # m kept while the person is about to walk out of sight ...
     corner_ahead_s: float = 1.2  # s ... round a corner: where they will be this soon is hidden
     sight_m: float = 0.1  # m a line of sight keeps from the map's walls
@@ -390,6 +394,11 @@ class PersonFollower:
                 distance = cfg.corner_distance if hidden else cfg.distance
                 speed = max(0.0, cfg.range_gain * (length - distance) + pace) \
                     if length > cfg.reached_m else 0.0
+                if not hidden and self.range is not None and self.range < cfg.near_lost_m:
+                    # Lost this near with nothing of the map between: beside the drone, out
+                    # of the picture, not gone (unseen1313 walk 402: lost at 0.8 m, the
+                    # phantom chased at 1.3 m/s into the person, who had stopped). Look first.
+                    speed = min(speed, cfg.slow_speed)
             else:
                 # On to the last sighting at the person's walking pace, never faster than
                 # the trail's length calls for.
