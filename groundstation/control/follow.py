@@ -92,8 +92,7 @@ class FollowConfig:
     open_bearing: float = 15.0  # deg: a person seen whole this near the axis opens the way
     wall_m: float = 0.4  # m kept from the map's walls (by the drifting estimate) ...
     wall_tau: float = 0.5  # s ... by where the velocity would take the drone in this time
-    near_lost_m: float = 1.2  # m: a person lost nearer than this, in the map's line of sight,
-    # is looked for at a creep
+    near_lost_m: float = 1.2  # m: lost nearer than this in plain sight, looked for at a creep
     corner_distance: float = 1.0  # m kept while the person is about to walk out of sight ...
     corner_ahead_s: float = 1.2  # s ... round a corner: where they will be this soon is hidden
     sight_m: float = 0.1  # m a line of sight keeps from the map's walls
