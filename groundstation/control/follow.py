@@ -118,7 +118,10 @@ class PersonFollower:
     def __init__(self, config: FollowConfig = FollowConfig(), free=None, clearance=None,
                  clearances=None):
         self.cfg = config
-        self.free, self.clearance, self.clearances = free, clearance, clearances
+        self.free, self.clearance = free, clearance
+        # Lines of sight test many points at once; without the map's array form, one by one.
+        self.clearances = clearances or (np.vectorize(clearance, otypes=[float])
+                                         if clearance is not None else None)
         self.range: float | None = None
         self.trail: list[tuple[float, float]] = []  # map frame, oldest first; last = the person
         self._last_bearing = 0.0
@@ -284,13 +287,9 @@ class PersonFollower:
     def _keeps(self, a, b, margin: float) -> bool:
         """Whether the line a → b keeps ``margin`` from the map's walls (every 0.1 m)."""
         n = max(1, int(math.dist(a, b) / 0.1))
-        if self.clearances is not None:  # all the points at once (the same numbers)
-            k = np.arange(1, n, dtype=float)
-            return bool((self.clearances(a[0] + (b[0] - a[0]) * k / n,
-                                         a[1] + (b[1] - a[1]) * k / n) >= margin).all())
-        return all(self.clearance(a[0] + (b[0] - a[0]) * k / n,
-                                  a[1] + (b[1] - a[1]) * k / n) >= margin
-                   for k in range(1, n))
+        k = np.arange(1, n, dtype=float)
+        return bool((self.clearances(a[0] + (b[0] - a[0]) * k / n,
+                                     a[1] + (b[1] - a[1]) * k / n) >= margin).all())
 
     def _in_sight(self, a, b) -> bool:
         return self._keeps(a, b, self.cfg.sight_m)
