@@ -325,3 +325,22 @@ def test_a_person_off_their_path_turns_round_at_its_end_on_the_same_side():
     w.walk_on(0.2)  # past the end: now walking west, still north of the path
     x1, y1, _, _ = w.where()
     assert math.dist((x0, y0), (x1, y1)) < 0.25 and y1 == pytest.approx(0.5)
+
+
+def test_a_person_off_their_path_walks_round_its_corners_without_a_jump():
+    from groundstation.sim.people import Appearance, Walker
+
+    # The office walker's path: east, then a right-angle turn north (eval missions 51, 99).
+    w = Walker([(2.0, 0.0), (20.0, 0.0), (20.0, 6.0)], 1.0,
+               Appearance.random(np.random.default_rng(0)))
+    w.aside = -0.55  # stepped to their right (south, walking east)
+    w.walk_on(15.0)
+    assert w.where()[:2] == pytest.approx((17.0, -0.55))
+    steps = []
+    for _ in range(700):  # 7 m in 1 cm steps: round the corner, then back round it
+        before = w.where()[:2]
+        w.walk_on(0.01)
+        steps.append(math.dist(before, w.where()[:2]))
+    assert max(steps) < 0.03  # a walker's 1 cm, give or take the turn; not 0.8 m at once
+    x, y, _, _ = w.where()
+    assert (x, y) == pytest.approx((20.55, 4.0))  # now right of the northward leg: east

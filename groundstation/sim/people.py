@@ -17,6 +17,7 @@ import numpy as np
 STRIDE = 1.4  # m per gait cycle (two steps) at walking speed
 HIP_SWING = 0.45  # rad
 ARM_SWING = 0.35  # rad
+CORNER_BLEND = 0.6  # m of path either side of a corner over which "aside" turns with it
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,11 @@ class Walker:
         self.seg_len = np.hypot(seg[:, 0], seg[:, 1])
         self.cum = np.concatenate([[0.0], np.cumsum(self.seg_len)])
         self.length = float(self.cum[-1])
+        # Left normals of the segments, and per vertex how far either side the turn spreads.
+        self._normals = np.stack([-seg[:, 1], seg[:, 0]], axis=1) / np.maximum(
+            self.seg_len, 1e-9)[:, None] if len(seg) else np.zeros((0, 2))
+        half = np.concatenate([[np.inf], self.seg_len, [np.inf]]) / 2
+        self._blend = np.maximum(np.minimum(CORNER_BLEND, np.minimum(half[:-1], half[1:])), 1e-6)
         self.offset = phase * 2 * self.length  # where on the (there and back) walk it starts
         self.travelled = self.offset
         self.aside = 0.0  # m to the left of the path (making way for the drone)
@@ -91,8 +97,28 @@ class Walker:
         """(x, y, heading rad, gait phase rad) where the person stands now: on their path
         ``travelled`` metres on, ``aside`` metres to its left."""
         x, y, heading, phase = self.at(self.travelled)
-        return (x - math.sin(heading) * self.aside, y + math.cos(heading) * self.aside,
-                heading, phase)
+        nx, ny = self.left_of_path(self.travelled)
+        return x + nx * self.aside, y + ny * self.aside, heading, phase
+
+    def left_of_path(self, travelled: float) -> tuple[float, float]:
+        """The direction ``aside`` is measured in: left of the walking direction, turned
+        gradually through a corner of the path (over ``CORNER_BLEND`` m either side). Turned
+        at once, a person 0.55 m aside jumped 0.8 m in a step at a right-angle corner, into
+        a drone that was passing them (eval missions seed 0, missions 51 and 99)."""
+        if self.length <= 0 or self.speed <= 0:
+            return 0.0, 1.0
+        s = travelled % (2 * self.length)
+        sign = 1.0
+        if s > self.length:
+            s, sign = 2 * self.length - s, -1.0  # walking back: left is the other way
+        i = int(np.clip(np.searchsorted(self.cum, s, side="right") - 1, 0, len(self.seg_len) - 1))
+        normal = self._normals[i]
+        for j, w in ((i, 0.5 - (s - self.cum[i]) / (2 * self._blend[i])),  # corner behind
+                     (i + 1, 0.5 - (self.cum[i + 1] - s) / (2 * self._blend[i + 1]))):
+            if 0 < j < len(self.seg_len) and w > 0:  # within the blend of an inner corner
+                other = self._normals[j - 1] if j == i else self._normals[j]
+                normal = (1 - w) * normal + w * other
+        return sign * float(normal[0]), sign * float(normal[1])
 
     def walking_back(self, travelled: float) -> bool:
         """Whether ``travelled`` metres on, the person is on the way back along the path."""
