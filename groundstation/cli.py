@@ -423,7 +423,8 @@ def cmd_dataset_depth(args) -> int:
     with tqdm(total=args.frames, initial=have, unit="frame", desc="rendering",
               disable=args.quiet) as bar:
         n = generate(out, args.maps, args.frames, args.seed, progress=bar.update,
-                     frames_per_flight=args.flight_frames, facing_boxes=args.facing_boxes)
+                     frames_per_flight=args.flight_frames, facing_boxes=args.facing_boxes,
+                     level_boxes=args.level_boxes)
     print(f"{out}: {n} frames with window labels (labels.csv, frames/)")
     return 0
 
@@ -938,6 +939,10 @@ def build_parser() -> argparse.ArgumentParser:
     ddepth.add_argument("--facing-boxes", type=_number(0.0, 1.0), default=0.0, metavar="P",
                         help="fraction of flights that start 0.08-1.4 m in front of a box, "
                              "facing it (0; with it, 2-5 boxes a building instead of 0-3)")
+    ddepth.add_argument("--level-boxes", type=_number(0.0, 1.0), default=0.0, metavar="P",
+                        help="of those, the fraction with the camera 3 cm under to 7 cm over "
+                             "the box's top, where the drone's body meets it or just clears "
+                             "it (0)")
     ddepth.set_defaults(func=cmd_dataset_depth)
     dheading = _dataset_parser(
         dataset_sub, "heading", "person crops with their walking direction",

@@ -8,7 +8,9 @@ import pytest
 
 from groundstation.camera import CaptureCamera, parse_source
 from groundstation.errors import CameraError
-from groundstation.maps import load_map, parse_map
+from dataclasses import replace
+
+from groundstation.maps import Obstacle, load_map, parse_map
 from groundstation.sim import SimCrazyflie
 from groundstation.sim.camera import Artefacts, SimCamera
 from groundstation.sim.people import Appearance, Walker
@@ -313,6 +315,19 @@ def test_textures_have_the_real_size_of_what_they_show():
         for maker, lo, hi in ((looks.tiles, 0.28, 5.1), (looks.wood, 0.47, 1.61),
                               (looks.paint, 0.9, 1.1), (looks.panels, 1.16, 1.24)):
             assert lo <= maker(np.random.default_rng(seed))[1] <= hi
+
+
+
+@pytest.mark.parametrize("top, seen", [(0.99, True), (1.025, True), (0.95, False)])
+def test_labels_see_a_box_the_drones_body_would_meet_below_the_cameras_row(top, seen):
+    """A box whose top is under the camera (1.0 m + 1.5 cm) but above the body's underside
+    (0.98 m) is flown into: the labels must read it; a box well under the body must not."""
+    m = replace(corridor(), obstacles=[Obstacle((6.0, -0.4), (6.6, 0.4), top)])
+    ahead = MapWorld(m, seed=0).window_distances(4.0, 0.0, 1.0, 0.0)[1]
+    without = MapWorld(corridor(), seed=0).window_distances(4.0, 0.0, 1.0, 0.0)[1]
+    face = 6.0 - 4.0 - CameraSpec().forward
+    assert ahead == pytest.approx(face if seen else without, abs=0.01)
+    assert without > face + 0.2
 
 
 def test_a_person_off_their_path_turns_round_at_its_end_on_the_same_side():

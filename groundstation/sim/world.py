@@ -30,6 +30,7 @@ from .people import Appearance, Walker, figure_xml  # noqa: E402
 WALL_THICKNESS = 0.1  # m
 DRONE_RADIUS = 0.07  # m: a Crazyflie 2.1 with propellers spans about 13 cm
 DRONE_HALF_HEIGHT = 0.02
+BODY_BAND_M = 0.03  # m above and below the drone's centre the labels look (its body: ±0.02)
 PEOPLE_UPDATE_S = 0.02  # people move in 20 ms steps (a 1.1 m/s walker moves 2 cm)
 NO_HIT = math.inf
 # How people make way for a drone ahead of them (m, m/s): within YIELD_* they step up to
@@ -446,15 +447,19 @@ class MapWorld:
             return float(self._cast(x, y, z, np.linspace(0, 2 * math.pi, rays, endpoint=False)).min())
 
     def window_distances(self, x: float, y: float, z: float, yaw_deg: float) -> tuple[float, float, float]:
-        """The three labels of NSIDORA: nearest surface along horizontal rays at the camera's
-        height through the left, centre and right windows' pixel columns. The windows overlap
-        as the network's feature windows do: columns [0, W/2), [W/4, 3W/4), [W/2, W)."""
+        """The three labels of NSIDORA: nearest surface along horizontal rays through the
+        left, centre and right windows' pixel columns, at the camera's height and at the
+        drone's centre ± ``BODY_BAND_M`` (what its body would meet, not only what the camera's
+        own row passes: a box 0.99 m tall, under a camera at 1.015 m, was read clear and flown
+        into; eval missions seed 0, mission 88). The windows overlap as the network's feature
+        windows do: columns [0, W/2), [W/4, 3W/4), [W/2, W)."""
         yaw = math.radians(yaw_deg)
         cx = x + self.camera.forward * math.cos(yaw)
         cy = y + self.camera.forward * math.sin(yaw)
         with self._lock:
             self._place_drone(x, y, z, yaw)
-            dist = self._cast(cx, cy, z + self.camera.up, yaw + self._angles)
+            dist = np.min([self._cast(cx, cy, h, yaw + self._angles)
+                           for h in (z + self.camera.up, z - BODY_BAND_M, z + BODY_BAND_M)], axis=0)
         n = len(dist)
         return (float(dist[:n // 2].min()), float(dist[n // 4:3 * n // 4].min()),
                 float(dist[n // 2:].min()))

@@ -8,8 +8,10 @@ On disk (a user's own recordings can be written the same way)::
         frame,flight,seq,t,map,world_seed,x,y,z,yaw,left,centre,right
     DIR/info.json                  how the set was made (command, maps, seed, counts)
 
-``left, centre, right`` are metres to the nearest surface along horizontal rays at the
-camera's height through each window's pixel columns. Rows with the same ``flight`` are
+``left, centre, right`` are metres to the nearest surface along horizontal rays through each
+window's pixel columns, at the camera's height and 3 cm above and below the drone's centre
+(``MapWorld.window_distances``: what the drone's body would meet; sets made before
+2026-12-18's twenty-first session have the camera's row only). Rows with the same ``flight`` are
 consecutive frames of one flight at ``seq`` order (the two-stream model needs the previous one).
 """
 from __future__ import annotations
@@ -118,11 +120,13 @@ def _free_pose(m, world, rng) -> tuple[float, float, float, float]:
     raise UsageError(f"{m.source}: found no free place to put the camera")
 
 
-def _facing_box_pose(m, world, rng) -> tuple[float, float, float, float] | None:
+def _facing_box_pose(m, world, rng, level: float = 0.0) -> tuple[float, float, float, float] | None:
     """A pose 0.08–1.4 m in front of one face of a box, facing it (± 20°), shifted along the
     face so that the box fills one, two or all three windows; None if the world has no box
     with free space in front of it. The flights in which boxes were hit began here: from
-    ordinary poses a box face fills the view too rarely to be learnt."""
+    ordinary poses a box face fills the view too rarely to be learnt. With probability
+    ``level`` the drone is 3 cm under to 7 cm over the box's top: its body meets a box whose
+    top the camera's own row passes over, and a box 4 cm under it is clear."""
     boxes = world.obstacles
     for _ in range(100 if boxes else 0):
         b = boxes[int(rng.integers(len(boxes)))]
@@ -134,6 +138,8 @@ def _facing_box_pose(m, world, rng) -> tuple[float, float, float, float] | None:
         x = (b.min[0] + b.max[0]) / 2 + nx * (hx + d) - ny * lateral
         y = (b.min[1] + b.max[1]) / 2 + ny * (hy + d) + nx * lateral
         z = float(rng.uniform(0.5, min(1.8, m.ceiling - 0.4)))
+        if level and rng.random() < level:
+            z = b.height + float(rng.uniform(-0.03, 0.07))
         if m.is_free(x, y, margin=0.1) and not world.collision(x, y, z):
             return x, y, z, math.degrees(math.atan2(-ny, -nx)) + float(rng.normal(0, 20))
     return None
@@ -141,7 +147,8 @@ def _facing_box_pose(m, world, rng) -> tuple[float, float, float, float] | None:
 
 def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
              world_seeds_per_map: int = 8, clutter: bool = True,
-             frames_per_flight: int = FRAMES_PER_FLIGHT, facing_boxes: float = 0.0) -> int:
+             frames_per_flight: int = FRAMES_PER_FLIGHT, facing_boxes: float = 0.0,
+             level_boxes: float = 0.0) -> int:
     """Render ``frames`` frames into ``out`` (resumable: existing rows are kept and the count
     continues), ``frames_per_flight`` consecutive frames a flight; the building and its look
     change every ``4 × FRAMES_PER_FLIGHT`` frames or 4 flights, whichever is more (building a
@@ -149,6 +156,8 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
     and people (the map's own obstacles stay), so a frame's world is rebuilt from its map and
     world seed alone. ``facing_boxes``: the fraction of flights that start close in front of a
     box (see ``_facing_box_pose``); with it, each building gets 2–5 boxes instead of 0–3.
+    ``level_boxes``: the fraction of those with the camera near the box's top, where the
+    labels (rays over the drone's body height) say near or clear by a few centimetres.
     Returns the number of frames in the set."""
     from ..sim.camera import Artefacts
     from ..sim.world import MapWorld
@@ -185,7 +194,7 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
             artefacts = Artefacts(noise=float(rng.uniform(0, 10)), blur=float(rng.uniform(0, 1.2)),
                                   colour_shift=float(rng.uniform(0, 10)),
                                   chroma_offset=int(rng.integers(0, 3)), dropout=0.02)
-            pose = _facing_box_pose(m, world, rng) \
+            pose = _facing_box_pose(m, world, rng, level_boxes) \
                 if facing_boxes and rng.random() < facing_boxes else None
             x, y, z, yaw = pose or _free_pose(m, world, rng)
             speed, yaw_rate = rng.uniform(0.0, 0.8), rng.normal(0, 30)
@@ -218,7 +227,8 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
         if world is not None:
             world.close()
     info = {"frames": done, "maps": maps, "seed": seed, "fields": FIELDS,
-            "flight_frames": frames_per_flight, "facing_boxes": facing_boxes}
+            "flight_frames": frames_per_flight, "facing_boxes": facing_boxes,
+            "level_boxes": level_boxes, "labels": "body band"}
     (out / "info.json").write_text(json.dumps(info, indent=1))
     return done
 
