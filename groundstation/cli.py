@@ -424,7 +424,7 @@ def cmd_dataset_depth(args) -> int:
               disable=args.quiet) as bar:
         n = generate(out, args.maps, args.frames, args.seed, progress=bar.update,
                      frames_per_flight=args.flight_frames, facing_boxes=args.facing_boxes,
-                     level_boxes=args.level_boxes)
+                     level_boxes=args.level_boxes, facing_people=args.facing_people)
     print(f"{out}: {n} frames with window labels (labels.csv, frames/)")
     return 0
 
@@ -943,6 +943,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="of those, the fraction with the camera 3 cm under to 7 cm over "
                              "the box's top, where the drone's body meets it or just clears "
                              "it (0)")
+    ddepth.add_argument("--facing-people", type=_number(0.0, 1.0), default=0.0, metavar="P",
+                        help="fraction of flights that start 0.1-1.4 m from a person, who "
+                             "may be anywhere across the view (0)")
     ddepth.set_defaults(func=cmd_dataset_depth)
     dheading = _dataset_parser(
         dataset_sub, "heading", "person crops with their walking direction",

@@ -164,6 +164,41 @@ def test_facing_box_flights_start_close_in_front_of_a_box():
     assert _facing_box_pose(lab, bare, rng) is None or bare.obstacles
 
 
+
+def test_level_box_flights_put_the_drone_at_the_boxs_top_and_the_labels_see_it():
+    from groundstation.training.depth_data import _facing_box_pose, random_obstacles
+    lab = load_map("maps/lab.yaml")
+    rng = np.random.default_rng(8)
+    world = MapWorld(lab, 8, obstacles=random_obstacles(lab, rng, 4), people=[])
+    tops = {round(b.height, 6) for b in world.obstacles}
+    met = cleared = 0
+    for _ in range(40):
+        x, y, z, yaw = _facing_box_pose(lab, world, rng, level=1.0)
+        top = min(tops, key=lambda h: abs(h - z))
+        assert -0.03 - 1e-9 <= z - top <= 0.07 + 1e-9  # 3 cm under to 7 cm over a top
+        met += z - top < 0.03  # the body (±2 cm, labels ±3 cm) meets the box
+        cleared += z - top > 0.035
+    assert met > 10 and cleared > 10
+
+
+def test_facing_person_flights_start_near_a_person_anywhere_across_the_view():
+    from groundstation.training.depth_data import _facing_person_pose
+    lab = load_map("maps/lab.yaml")
+    world = MapWorld(lab, 3, people=[([(2.0, 0.0), (9.0, 0.0)], 1.0)])
+    world.advance_to(2.0)
+    (px, py, _), = world.people_states()
+    rng = np.random.default_rng(3)
+    bearings = []
+    for _ in range(30):
+        x, y, z, yaw = _facing_person_pose(lab, world, rng)
+        assert world.collision(x, y, z) is None
+        assert 0.35 <= math.hypot(px - x, py - y) <= 1.65
+        off = (math.degrees(math.atan2(py - y, px - x)) - yaw + 180) % 360 - 180
+        bearings.append(off)
+    assert max(bearings) > 30 and min(bearings) < -30  # at both edges of the view, not only ahead
+    assert _facing_person_pose(lab, MapWorld(lab, 3, people=[]), rng) is None
+
+
 def test_augmentation_mirrors_the_labels_and_repeats_for_a_seed(tiny_set):
     from groundstation.training.train_depth import TorchFrames
     frames = DepthFrames(tiny_set)

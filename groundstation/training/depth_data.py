@@ -120,6 +120,23 @@ def _free_pose(m, world, rng) -> tuple[float, float, float, float]:
     raise UsageError(f"{m.source}: found no free place to put the camera")
 
 
+def _facing_person_pose(m, world, rng) -> tuple[float, float, float, float] | None:
+    """A pose 0.1–1.4 m from a person's body (its centre 0.35–1.65 m away), seen from any
+    side, the person anywhere up to 50° off the camera's axis (just out of view, too); None if
+    nobody is in the world. Walkers who wait for the drone stand like this beside it, and
+    NSIDORA read them 0.2–0.6 m away as 0.9–1.9 m, at the window's edge (eval missions seed
+    0 mission 1, seed 1 mission 10: both flown into)."""
+    people = world.people_states()
+    for _ in range(50 if people else 0):
+        px, py, _ = people[int(rng.integers(len(people)))]
+        d, around = float(rng.uniform(0.35, 1.65)), float(rng.uniform(-math.pi, math.pi))
+        x, y = px + d * math.cos(around), py + d * math.sin(around)
+        z = float(rng.uniform(0.5, min(1.8, m.ceiling - 0.4)))
+        if m.is_free(x, y, margin=0.1) and not world.collision(x, y, z):
+            return x, y, z, math.degrees(math.atan2(py - y, px - x)) + float(rng.uniform(-50, 50))
+    return None
+
+
 def _facing_box_pose(m, world, rng, level: float = 0.0) -> tuple[float, float, float, float] | None:
     """A pose 0.08–1.4 m in front of one face of a box, facing it (± 20°), shifted along the
     face so that the box fills one, two or all three windows; None if the world has no box
@@ -148,7 +165,7 @@ def _facing_box_pose(m, world, rng, level: float = 0.0) -> tuple[float, float, f
 def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
              world_seeds_per_map: int = 8, clutter: bool = True,
              frames_per_flight: int = FRAMES_PER_FLIGHT, facing_boxes: float = 0.0,
-             level_boxes: float = 0.0) -> int:
+             level_boxes: float = 0.0, facing_people: float = 0.0) -> int:
     """Render ``frames`` frames into ``out`` (resumable: existing rows are kept and the count
     continues), ``frames_per_flight`` consecutive frames a flight; the building and its look
     change every ``4 × FRAMES_PER_FLIGHT`` frames or 4 flights, whichever is more (building a
@@ -158,6 +175,8 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
     box (see ``_facing_box_pose``); with it, each building gets 2–5 boxes instead of 0–3.
     ``level_boxes``: the fraction of those with the camera near the box's top, where the
     labels (rays over the drone's body height) say near or clear by a few centimetres.
+    ``facing_people``: the fraction of flights that start 0.1–1.4 m from a person, anywhere
+    across the view (see ``_facing_person_pose``).
     Returns the number of frames in the set."""
     from ..sim.camera import Artefacts
     from ..sim.world import MapWorld
@@ -194,11 +213,17 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
             artefacts = Artefacts(noise=float(rng.uniform(0, 10)), blur=float(rng.uniform(0, 1.2)),
                                   colour_shift=float(rng.uniform(0, 10)),
                                   chroma_offset=int(rng.integers(0, 3)), dropout=0.02)
-            pose = _facing_box_pose(m, world, rng, level_boxes) \
-                if facing_boxes and rng.random() < facing_boxes else None
+            pose, t0 = None, None
+            if facing_people and rng.random() < facing_people:
+                t0 = float(rng.uniform(0, 60))
+                world.advance_to(t0)  # the people where they will be in the first frame
+                pose = _facing_person_pose(m, world, rng)
+            elif facing_boxes and rng.random() < facing_boxes:
+                pose = _facing_box_pose(m, world, rng, level_boxes)
             x, y, z, yaw = pose or _free_pose(m, world, rng)
             speed, yaw_rate = rng.uniform(0.0, 0.8), rng.normal(0, 30)
-            t0 = float(rng.uniform(0, 60))
+            drawn = float(rng.uniform(0, 60))
+            t0 = drawn if t0 is None else t0
             for k in range(min(frames_per_flight, frames - done)):
                 t = t0 + k / FPS
                 world.advance_to(t)
@@ -228,7 +253,8 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
             world.close()
     info = {"frames": done, "maps": maps, "seed": seed, "fields": FIELDS,
             "flight_frames": frames_per_flight, "facing_boxes": facing_boxes,
-            "level_boxes": level_boxes, "labels": "body band"}
+            "level_boxes": level_boxes, "facing_people": facing_people,
+            "labels": "body band"}
     (out / "info.json").write_text(json.dumps(info, indent=1))
     return done
 
