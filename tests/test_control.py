@@ -680,3 +680,19 @@ def test_a_face_that_grows_fast_is_near_whatever_it_looks_like():
     mem = ClosingMemory()
     out = mem(replace(seen(3, 0.8, 3, 0.0), expansion=0.5), pose(5.0, 0.0))
     assert out.centre == pytest.approx(0.8)
+
+
+def test_a_side_is_not_carried_onto_the_next_leg_nor_chosen_facing_away_from_it():
+    # Lab to room235: east along the corridor, then north at the junction (14, 0).
+    c = controller()
+    t = 0.0
+    for _ in range(5):  # the end wall ahead, more room on the left: left chosen on this leg
+        c.step(pose(13.5, 0.0), seen(2.0, 1.0, 0.8, t), t)
+        t += 0.05
+    assert c.arbiter.side == 1.0
+    for _ in range(5):  # round the corner, still facing east: its left is the leg's behind
+        cmd = c.step(pose(14.0, 0.1, yaw=0.0), seen(2.0, 1.0, 0.8, t), t)
+        t += 0.05
+        assert cmd.progress.leg == 3 and c.arbiter.side == 0.0 and cmd.decision.side == 0.0
+    cmd = c.step(pose(14.0, 0.1, yaw=90.0), seen(0.8, 1.0, 2.0, t), t)  # facing north now
+    assert c.arbiter.side == -1.0 and cmd.decision.side == -1.0

@@ -19,7 +19,7 @@ How the two combine, and why:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ..planner import Route
 from ..types import Pose, WindowDistances
@@ -117,6 +117,10 @@ class FlightController:
         prog = self.follower.update(pose.x, pose.y)
         if prog.leg != self._leg:  # a new leg: its own centre line, nothing to avoid yet
             self._leg, self.offset, self._along, self._clear_m = prog.leg, 0.0, None, math.inf
+            # Nor a side: one chosen for the last leg's end wall, kept onto the new leg, is a
+            # side of *that* leg (seed 1 mission 20: chosen left facing south at a corner,
+            # it became "south" going west, toward the box the right window was clear of).
+            self.arbiter.side = 0.0
         flown = 0.0 if self._along is None else max(0.0, prog.along - self._along)
         self._along = prog.along
         leg = self.follower.current
@@ -125,8 +129,15 @@ class FlightController:
         room = max(0.0, leg.width / 2 - cfg.wall_margin) * fade
         # At the edge of the room on the chosen side, that side's window reads the wall the
         # drone has moved to: no sign of a wrong choice (the flip below is for that case).
+        chosen = self.arbiter.side
         decision = self.arbiter.decide(distances, now,
                                        switch=not _at_edge(self.arbiter.side, prog.cross, room))
+        leg_error = abs(math.degrees(wrap(prog.heading - math.radians(pose.yaw))))
+        if leg_error > cfg.heading_gate_deg and chosen == 0.0 and self.arbiter.side != 0.0:
+            # Turned away from the leg (at a corner), the camera's left is not the leg's
+            # left: choose once it faces down the leg. Meanwhile hold where it is.
+            self.arbiter.side = 0.0
+            decision = replace(decision, side=0.0)
 
         # The lateral offset: pushed by avoidance to the chosen side's room, held while the
         # obstacle is passed, then forgotten with distance flown.
@@ -169,7 +180,6 @@ class FlightController:
             min(1.0, max(0.0, spare))
         heading_error = math.degrees(wrap(prog.heading + bias - math.radians(pose.yaw)))
         yaw_rate = max(-cfg.yaw_rate_max, min(cfg.yaw_rate_max, cfg.yaw_gain * heading_error))
-        leg_error = abs(math.degrees(wrap(prog.heading - math.radians(pose.yaw))))
 
         # Speed along the leg.
         end_speed = 0.0 if self.follower.last_leg else (
