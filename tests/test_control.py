@@ -696,3 +696,19 @@ def test_a_side_is_not_carried_onto_the_next_leg_nor_chosen_facing_away_from_it(
         assert cmd.progress.leg == 3 and c.arbiter.side == 0.0 and cmd.decision.side == 0.0
     cmd = c.step(pose(14.0, 0.1, yaw=90.0), seen(0.8, 1.0, 2.0, t), t)  # facing north now
     assert c.arbiter.side == -1.0 and cmd.decision.side == -1.0
+
+
+def test_a_side_holds_straight_on_past_a_place():
+    # Office, reception → a01 → a02, east along y = 0: at a01 the route goes straight on, and
+    # a side chosen beside a walker before it still holds after it.
+    route = plan(load_map("maps/office.yaml"), "a02", "reception")
+    assert [(leg.start.id, leg.end.id) for leg in route.legs] == [("reception", "a01"),
+                                                                   ("a01", "a02")]
+    c = FlightController(route)
+    t = 0.0
+    for x in (3.0, 3.2, 3.4):  # a walker ahead-right: left chosen
+        c.step(pose(x, 0.0), seen(2.0, 1.0, 0.8, t), t)
+        t += 0.05
+    assert c.arbiter.side == 1.0
+    cmd = c.step(pose(4.0, 0.3), seen(0.9, 1.0, 1.2, t), t)  # past a01, reading the other way
+    assert cmd.progress.leg == 1 and c.arbiter.side == 1.0

@@ -96,6 +96,7 @@ class FlightController:
         self._along: float | None = None
         self._clear_m = math.inf  # m flown along the leg since the last obstacle reading
         self._near_goal_t: float | None = None  # first tick within ``settle_m`` of the goal
+        self._heading: float | None = None  # rad, the last tick's leg (for the turn onto the next)
 
     def map_pose(self, pose: Pose) -> Pose:
         return self.relocaliser.correct(pose) if self.relocaliser else pose
@@ -116,11 +117,17 @@ class FlightController:
         self._t = now
         prog = self.follower.update(pose.x, pose.y)
         if prog.leg != self._leg:  # a new leg: its own centre line, nothing to avoid yet
+            turn = math.inf if self._heading is None else \
+                abs(math.degrees(wrap(prog.heading - self._heading)))
             self._leg, self.offset, self._along, self._clear_m = prog.leg, 0.0, None, math.inf
-            # Nor a side: one chosen for the last leg's end wall, kept onto the new leg, is a
-            # side of *that* leg (seed 1 mission 20: chosen left facing south at a corner,
-            # it became "south" going west, toward the box the right window was clear of).
-            self.arbiter.side = 0.0
+            # Nor a side, round a corner: one chosen for the last leg's end wall, kept onto
+            # the new leg, is a side of *that* leg (seed 1 mission 20: chosen left facing
+            # south at a corner, it became "south" going west, toward the box the right window
+            # was clear of). Straight on past a place, it still holds: forgotten there, the
+            # drone chose afresh beside a walker and slid into them (seed 1 mission 46).
+            if turn > cfg.corner_deg:
+                self.arbiter.side = 0.0
+        self._heading = prog.heading
         flown = 0.0 if self._along is None else max(0.0, prog.along - self._along)
         self._along = prog.along
         leg = self.follower.current
