@@ -124,7 +124,7 @@ def _facing_person_pose(m, world, rng) -> tuple[float, float, float, float] | No
     """A pose 0.1–1.4 m from a person's body (its centre 0.35–1.65 m away), seen from any
     side, the person anywhere up to 50° off the camera's axis (just out of view, too); None if
     nobody is in the world. Walkers who wait for the drone stand like this beside it, and
-    NSIDORA read them 0.2–0.6 m away as 0.9–1.9 m, at the window's edge (eval missions seed
+    NSIDORA read them 0.1–0.4 m away as 1.0–2.0 m, at the window's edge (eval missions seed
     0 mission 1, seed 1 mission 10: both flown into)."""
     people = world.people_states()
     for _ in range(50 if people else 0):
@@ -222,8 +222,8 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
                 pose = _facing_box_pose(m, world, rng, level_boxes)
             x, y, z, yaw = pose or _free_pose(m, world, rng)
             speed, yaw_rate = rng.uniform(0.0, 0.8), rng.normal(0, 30)
-            drawn = float(rng.uniform(0, 60))
-            t0 = drawn if t0 is None else t0
+            drawn = float(rng.uniform(0, 60))  # drawn anyway: sets made without people
+            t0 = drawn if t0 is None else t0      # facing keep their random stream
             for k in range(min(frames_per_flight, frames - done)):
                 t = t0 + k / FPS
                 world.advance_to(t)
