@@ -317,7 +317,7 @@ class MapWorld:
                     target = STEP_ASIDE if rel < 0 else -STEP_ASIDE  # away from the drone
                 else:
                     target = self._passing(k, stood, x, y, heading, w.aside, target)
-                nx, ny = -math.sin(heading), math.cos(heading)
+                nx, ny = w.left_of_path(w.travelled)  # where where() will put them
                 step = max(-SIDESTEP_SPEED * dt, min(SIDESTEP_SPEED * dt, target - w.aside))
                 new = w.aside + step
                 if abs(new) < abs(w.aside) or self.map.is_free(x + nx * new, y + ny * new,
