@@ -348,19 +348,11 @@ def test_the_closing_memory_forgets_on_a_turn_and_after_reading_further_while_st
     mem = ClosingMemory()
     _approach(mem, [lambda x: 1.0] * 40)  # remembered: something at x = 1.0 from the start
     p = mem._last
-    # Stopped, reading 1.2 m for 1 s: it moved, or was misread, or the drone is too close to
-    # read it. Doubted: still held, and the caller told (the controller tries the other side).
-    held = []
-    for k in range(1, 23):
+    # Stopped, reading 1.2 m for 1 s: it moved (or was misread); the window is free again.
+    for k in range(1, 30):
         t = p.t + 0.05 * k
         out = mem(WindowDistances(t, 3.0, 1.2, 3.0, "test", people), replace(p, t=t, vx=0.0))
-        held.append(out.centre)
-    assert mem.doubt and max(held) < 0.3  # (1.0 m off at the start, 0.78 m flown)
-    # Doubted for another second (nobody acted): the window is free again.
-    for k in range(23, 45):
-        t = p.t + 0.05 * k
-        out = mem(WindowDistances(t, 3.0, 1.2, 3.0, "test", people), replace(p, t=t, vx=0.0))
-    assert out.centre == pytest.approx(1.2) and not mem.doubt
+    assert out.centre == pytest.approx(1.2)
     _approach(mem, [lambda x: 1.0] * 20, x0=p.x)
     turned = mem._last
     out = mem(WindowDistances(turned.t + 0.05, 3.0, 2.5, 3.0, "test"),
@@ -380,32 +372,6 @@ def test_the_controller_stops_short_of_a_misread_face():
                         seen(3.0, true if true > 1.0 else 0.8, 3.0, t=t), t)
         zones.append((true, cmd.decision.zone))
     assert all(z == DANGER for true, z in zones if true < 0.4)
-
-
-def test_stopped_by_a_doubted_memory_the_drone_tries_the_other_side_and_keeps_to_it():
-    from groundstation.control.closing import ClosingMemory
-    m = _hall()
-    ctrl = FlightController(plan(m, "b", "a"), closing=ClosingMemory(m, 1.0))
-    t, x = 0.0, 1.5
-    for k in range(86):  # in on a face at x = 3.5, read 0.8 m from 1 m in, to 0.3 m off
-        t, x = 0.05 * k, 1.5 + 0.02 * k
-        true = 3.5 - x
-        cmd = ctrl.step(Pose(t, x, 0.0, 1.0, 0.0, 0.4, 0.0, 0),
-                        seen(1.6, true if true > 1.0 else 0.8, 1.4, t=t), t)
-    first = ctrl.arbiter.side
-    assert cmd.decision.zone == DANGER and first == 1.0  # left: it read the more room
-    sides, zones = [], []
-    for k in range(1, 60):  # hovering there, reading it further (0.1 m off, NSIDORA says 1.2)
-        t2 = t + 0.05 * k
-        left, right = (1.6, 1.4) if k < 30 else (2.5, 0.9)  # then the windows call for left
-        cmd = ctrl.step(Pose(t2, x, 0.0, 1.0, 0.0, 0.0, 0.0, 0), seen(left, 1.2, right, t=t2), t2)
-        sides.append(ctrl.arbiter.side)
-        zones.append(cmd.decision.zone)
-    assert sides[10] == first and -first in sides[:30]  # doubted after a second: the other side
-    assert sides[-1] == -first  # and kept, whatever the windows say (seed 0 mission 42)
-    # Still remembered meanwhile: no creeping on into the face. (Doubted again a second
-    # later, unmoved, the memory is forgotten: a misread, not a face.)
-    assert set(zones[:38]) == {DANGER} and zones[-1] != DANGER
 
 
 def test_the_closing_memory_leaves_the_map_walls_to_the_map():

@@ -92,7 +92,6 @@ class ClosingMemory:
         self.axis = math.radians(pose.yaw) if pose else 0.0
         self.flown = 0.0  # m along the axis since the line began
         self.aside = 0.0  # m across it
-        self._doubted = False  # the memory was doubted once on this line (see ``doubt``)
         self._forget()
 
     def _forget(self) -> None:
@@ -100,7 +99,6 @@ class ClosingMemory:
         self._trusted = math.inf  # m along the axis from the line's start: the nearest looming
         self.ahead = math.inf  # m along the axis from the line's start: _nearest_supported
         self._further_since: float | None = None
-        self.doubt = False  # see ``_read``: the caller's to act on, then clear or ``forget``
 
     def _moved(self, pose: Pose) -> None:
         if self._last is None:
@@ -155,16 +153,9 @@ class ClosingMemory:
             if self._further_since is None:
                 self._further_since = d.t
             if d.t - self._further_since >= cfg.forget_s:
-                if self._doubted:  # doubted once already on this line: it was wrong
-                    self._forget()
-                else:
-                    self._doubted, self.doubt, self._further_since = True, True, None
+                self._forget()
         else:
             self._further_since = None
-
-    def forget(self) -> None:
-        """Forget what is remembered on this line of flight (the caller doubts it too)."""
-        self._forget()
 
     def _nearest_supported(self) -> float:
         """The nearest place ``support`` recorded places agree on (their median)."""

@@ -97,7 +97,6 @@ class FlightController:
         self._clear_m = math.inf  # m flown along the leg since the last obstacle reading
         self._near_goal_t: float | None = None  # first tick within ``settle_m`` of the goal
         self._heading: float | None = None  # rad, the last tick's leg (for the turn onto the next)
-        self._tried_side = False  # the other side was tried and doubted (_doubt_closing)
 
     def map_pose(self, pose: Pose) -> Pose:
         return self.relocaliser.correct(pose) if self.relocaliser else pose
@@ -114,8 +113,6 @@ class FlightController:
             distances = self.known(distances, pose)
         if self.closing:
             distances = self.closing(distances, pose)
-            if self.closing.doubt:
-                self._doubt_closing()
         dt = 0.0 if self._t is None else min(max(now - self._t, 0.0), 0.2)
         self._t = now
         prog = self.follower.update(pose.x, pose.y)
@@ -140,11 +137,8 @@ class FlightController:
         # At the edge of the room on the chosen side, that side's window reads the wall the
         # drone has moved to: no sign of a wrong choice (the flip below is for that case).
         chosen = self.arbiter.side
-        if chosen == 0.0:
-            self._tried_side = False
-        decision = self.arbiter.decide(
-            distances, now,
-            switch=not (self._tried_side or _at_edge(self.arbiter.side, prog.cross, room)))
+        decision = self.arbiter.decide(distances, now,
+                                       switch=not _at_edge(self.arbiter.side, prog.cross, room))
         leg_error = abs(math.degrees(wrap(prog.heading - math.radians(pose.yaw))))
         if leg_error > cfg.heading_gate_deg and chosen == 0.0 and self.arbiter.side != 0.0:
             # Turned away from the leg (at a corner), the camera's left is not the leg's
@@ -233,23 +227,6 @@ class FlightController:
             # the end wall it was facing, 0.47 m off).
             vx = min(vx, 0.0)
         return Command(vx, vy, yaw_rate, prog, decision, self.offset, arrived)
-
-    def _doubt_closing(self) -> None:
-        """Stopped by the closing memory, and reading further away since: either the memory
-        was wrong or the drone is close to a face NSIDORA misreads (0.6-1.4 m at 0.1 m, and
-        further than remembered). Forgotten at once, the drone crept on into the box twice
-        (seed 0 missions 42 and 58, traced in the twenty-second session): try the other side
-        first, remembering; if that too is doubted, the closing memory forgets."""
-        self.closing.doubt = False
-        if self.arbiter.side:
-            # Back to the side given up on only as the flip at the edge of the room does it,
-            # not on the windows' say: the readings that chose it are the ones in doubt
-            # (42 then slid back into the box's corner, read 1.7 m off at 0.45 m).
-            self.arbiter.side = -self.arbiter.side
-            self._tried_side = True
-            self._cornered_s = 0.0  # a flip of its own: the time at the edge starts again
-        else:
-            self.closing.forget()
 
     def _arrived(self, prog: Progress, pose: Pose, now: float) -> bool:
         """At the goal: within ``arrive_m`` of it and settled (landing from 0.35 m/s, as an
