@@ -471,7 +471,8 @@ def cmd_dataset_people(args) -> int:
         return 0
     with tqdm(total=args.frames, initial=have, unit="frame", desc="rendering",
               disable=args.quiet) as bar:
-        n = generate(out, args.maps, args.frames, args.seed, progress=bar.update)
+        n = generate(out, args.maps, args.frames, args.seed, progress=bar.update,
+                     near=args.near)
     names, boxes = read_frames(out)
     print(f"{out}: {n} frames, {sum(len(b) for b in boxes.values())} people boxed "
           f"(frames.csv, boxes.csv, frames/)")
@@ -975,6 +976,10 @@ def build_parser() -> argparse.ArgumentParser:
         "Render FPV frames (256x160, analog artefacts) near walking people and anywhere in "
         "the building, with each visible person's exact box (frames.csv, boxes.csv, "
         "frames/). Resumable by whole worlds.", "frames", 5000, "render in")
+    dpeople.add_argument("--near", type=_number(0.0, 1.0), default=0.0, metavar="P",
+                         help="the fraction of frames near a walker taken from 0.6-1.2 m "
+                              "instead of 1.2-7 m, where a hovering drone meets people who "
+                              "wait or step aside (0)")
     dpeople.set_defaults(func=cmd_dataset_people)
 
     train_sub = _group(sub, "train", "train a network on recorded or rendered data", "KIND")
@@ -1044,6 +1049,9 @@ def build_parser() -> argparse.ArgumentParser:
     tpeople.add_argument("--width", type=_multiple_of_16, default=16,
                          help="channels of the first stage, a multiple of 16 (16): torch "
                               "2.13's channels-last backward crashes with 8 or 12 here")
+    tpeople.add_argument("--init", metavar="FILE",
+                         help="fine-tune: start from this detector's weights (the same "
+                              "--width) with a fresh optimizer and schedule")
     tpeople.set_defaults(func=cmd_train_people)
 
     eval_sub = _group(sub, "eval", "evaluate a trained network", "KIND")

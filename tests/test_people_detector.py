@@ -111,6 +111,58 @@ def test_a_tiny_training_run_lowers_the_loss_and_loads_as_a_detector(people_sets
     train_people(args)
     hist = json.loads(torch.load(tmp_path / "p.pt.state", weights_only=True)["history"])
     assert [h["epoch"] for h in hist] == [1, 2, 3]
+    # Fine-tuned from it (--init): its weights to start from, or a one-line refusal.
+    from groundstation.errors import UsageError
+    from groundstation.perception import checkpoint
+    start = checkpoint.load(tmp_path / "p.pt")[1]["state_dict"]
+    seen = {}
+    real = torch.nn.Module.load_state_dict
+    def spy(self, state, *a, **k):
+        seen["state"] = state
+        return real(self, state, *a, **k)
+    tuned = Namespace(**{**vars(args), "out": tmp_path / "q.pt", "epochs": 1, "resume": False,
+                         "init": str(tmp_path / "p.pt")})
+    torch.nn.Module.load_state_dict = spy
+    try:
+        train_people(tuned)
+    finally:
+        torch.nn.Module.load_state_dict = real
+    assert all(torch.equal(seen["state"][k], v) for k, v in start.items())
+    with pytest.raises(UsageError, match="same --width"):
+        train_people(Namespace(**{**vars(tuned), "width": 32}))
+
+
+def test_near_frames_come_from_close_to_a_walker():
+    from groundstation.maps import load_map
+    from groundstation.sim.world import MapWorld
+    m = load_map("maps/lab.yaml")
+    world = MapWorld(m, 7, people=[(((2.0, 0.0), (20.0, 0.0)), 1.0)])
+    rng = np.random.default_rng(4)
+    try:
+        dist = {1.0: [], 0.0: []}
+        for k in range(150):
+            world.advance_to(0.1 * k)
+            (wx, wy, _), = world.people_states()
+            for frac, into in dist.items():
+                pose = pdata._camera_pose(m, world, rng, frac)
+                if pose is not None:
+                    into.append(math.hypot(pose[0] - wx, pose[1] - wy))
+    finally:
+        world.close()
+    near, far = np.array(dist[1.0]), np.array(dist[0.0])
+    close = (near >= pdata.MIN_DISTANCE_M - 1e-9) & (near <= 1.2 + 1e-9)
+    assert close.mean() > 0.6  # (a fifth are from anywhere, which may be anything)
+    assert np.mean(far < 1.2 - 1e-9) < 0.15 and close.mean() > 0.6 + np.mean(far <= 1.2)
+
+
+def test_a_near_set_is_close_up(tmp_path):
+    out = tmp_path / "near"
+    assert pdata.generate(out, ["maps/lab.yaml"], 60, seed=3, near=1.0) == 60
+    names, boxes = pdata.read_frames(out)
+    labelled = [b for b in boxes.values() if b]
+    assert len(labelled) > 30  # most frames hold the walker they were taken near
+    tall = [y1 - y0 for bs in labelled for (x0, y0, x1, y1) in bs]
+    assert np.median(tall) > 100  # close: a person 0.6-1.2 m off fills most of the height
 
 
 def test_detector_files_that_are_wrong_fail_in_one_line(tmp_path):

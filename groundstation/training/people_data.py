@@ -7,6 +7,12 @@ anywhere across the view — and one frame in five from anywhere at all (corrido
 corridor ends: what a detector must not take for a person). Every person in the view whose
 chest is in line of sight is a box (the simulator's exact one, clipped to the picture).
 
+``--near P``: that fraction of the walker frames from 0.6–1.2 m instead, where a hovering
+drone meets people who wait for it or step aside (the shipped detector, trained from 1.2 m,
+found 30 % of people 0.6 m away and 87 % at 0.8 m; twenty-second session). Those frames are
+not kept when someone nearer than ``MIN_DISTANCE_M`` is in view: unlabelled, they would
+teach that a person filling the picture is not one.
+
 On disk (a user's own labelled frames can be written the same way)::
 
     DIR/frames/000000.jpg …      the frames (any size; boxes in its pixels)
@@ -32,9 +38,11 @@ MIN_BOX_H = 8  # px: smaller people are not labelled (nor expected to be found)
 MIN_DISTANCE_M = 0.6  # nearer, a body part beside the lens projects across the whole frame
 
 
-def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None) -> int:
+def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
+             near: float = 0.0) -> int:
     """Render ``frames`` frames into ``out`` (resumable: rows already there are kept).
-    Returns the number of frames in the set."""
+    ``near``: the fraction of walker frames from 0.6–1.2 m (see above). Returns the number
+    of frames in the set."""
     from ..sim.camera import Artefacts
 
     out.mkdir(parents=True, exist_ok=True)
@@ -63,12 +71,15 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None) 
                 while k < FRAMES_PER_WORLD and done < frames:
                     t += float(rng.uniform(0.3, 1.5))
                     world.advance_to(t)
-                    pose = _camera_pose(m, world, rng)
+                    pose = _camera_pose(m, world, rng, near)
                     if pose is None:
                         continue
                     x, y, z, yaw = pose
                     pitch, roll = float(rng.normal(0, 4)), float(rng.normal(0, 3))
-                    views = [v for v in world.person_views(x, y, z, yaw, pitch, roll)
+                    seen = world.person_views(x, y, z, yaw, pitch, roll)
+                    if near > 0 and any(v.distance < MIN_DISTANCE_M for v in seen):
+                        continue
+                    views = [v for v in seen
                              if v.visible and v.box[3] - v.box[1] >= MIN_BOX_H
                              and v.distance >= MIN_DISTANCE_M]
                     rgb = world.render(x, y, z, yaw, pitch, roll)
@@ -88,19 +99,22 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None) 
             fi.flush()
             fb.flush()
             world_n += 1
-    info = {"frames": done, "maps": maps, "seed": seed, "width": 256, "height": 160}
+    info = {"frames": done, "maps": maps, "seed": seed, "near": near, "width": 256, "height": 160}
     (out / "info.json").write_text(json.dumps(info, indent=1))
     return done
 
 
-def _camera_pose(m, world, rng) -> tuple[float, float, float, float] | None:
-    """Where the drone's camera is: near a walker (4 in 5), or anywhere free."""
+def _camera_pose(m, world, rng, near: float = 0.0) -> tuple[float, float, float, float] | None:
+    """Where the drone's camera is: near a walker (4 in 5), or anywhere free. ``near``: the
+    fraction of walker views from 0.6–1.2 m rather than 1.2–7 m."""
     states = world.people_states()
     if rng.random() < 0.8 and states:
         px, py, walk = states[int(rng.integers(len(states)))]
-        angle, dist = float(rng.uniform(-math.pi, math.pi)), float(rng.uniform(1.2, 7.0))
+        close = near > 0 and rng.random() < near
+        lo, hi = (MIN_DISTANCE_M, 1.2) if close else (1.2, 7.0)
+        angle, dist = float(rng.uniform(-math.pi, math.pi)), float(rng.uniform(lo, hi))
         for shrink in (1.0, 0.7, 0.45):
-            d = max(1.2, dist * shrink)
+            d = max(lo, dist * shrink)
             x, y = px + d * math.cos(walk + angle), py + d * math.sin(walk + angle)
             if m.is_free(x, y, margin=0.15):
                 to = math.atan2(py - y, px - x)

@@ -58,6 +58,12 @@ def train(args) -> dict:
     torch.set_num_threads(args.threads or max(1, os.cpu_count() or 1))
     config = {"width": args.width}
     model = PeopleNet(args.width).to(memory_format=torch.channels_last)
+    if getattr(args, "init", None):
+        _, ck = checkpoint.load(args.init, expect="people")
+        if ck["config"].get("width") != args.width:
+            raise UsageError(f"{args.init}: --init needs a detector of the same --width "
+                             f"({ck['config'].get('width')} there, {args.width} here)")
+        model.load_state_dict(ck["state_dict"])
     sets = [PeopleFrames(d) for d in args.data]
     images = np.concatenate([s.images for s in sets])
     boxes = [b for s in sets for b in s.boxes]
@@ -133,5 +139,6 @@ def _meta(args, record, history, frames) -> dict:
     return {"command": " ".join(["groundstation", "train", "people", *sys.argv[3:]])
             if len(sys.argv) > 2 and sys.argv[1:3] == ["train", "people"] else "",
             "data": [str(d) for d in args.data], "val": str(args.val), "frames": frames,
+            "init": getattr(args, "init", None),
             "seed": args.seed, "epochs": args.epochs, "threshold": 0.35,
             "date": datetime.date.today().isoformat(), "best": record, "history": history}
