@@ -89,7 +89,8 @@ def test_people_set_format_resume_and_loader(people_sets, tmp_path):
         pdata.read_frames(user)
 
 
-def test_a_tiny_training_run_lowers_the_loss_and_loads_as_a_detector(people_sets, tmp_path):
+def test_a_tiny_training_run_lowers_the_loss_and_loads_as_a_detector(people_sets, tmp_path,
+                                                                     monkeypatch):
     from argparse import Namespace
 
     from groundstation.perception.people import LearnedDetector, make_detector
@@ -122,11 +123,9 @@ def test_a_tiny_training_run_lowers_the_loss_and_loads_as_a_detector(people_sets
         return real(self, state, *a, **k)
     tuned = Namespace(**{**vars(args), "out": tmp_path / "q.pt", "epochs": 1, "resume": False,
                          "init": str(tmp_path / "p.pt")})
-    torch.nn.Module.load_state_dict = spy
-    try:
-        train_people(tuned)
-    finally:
-        torch.nn.Module.load_state_dict = real
+    monkeypatch.setattr(torch.nn.Module, "load_state_dict", spy)
+    train_people(tuned)
+    monkeypatch.undo()
     assert all(torch.equal(seen["state"][k], v) for k, v in start.items())
     with pytest.raises(UsageError, match="same --width"):
         train_people(Namespace(**{**vars(tuned), "width": 32}))
