@@ -16,6 +16,20 @@ def to_batch(images) -> torch.Tensor:
     return x.permute(0, 3, 1, 2).float().div_(255.0).contiguous(memory_format=torch.channels_last)
 
 
+def init_from(model, path: str, config: dict, fix: str, expect: str | None = None) -> None:
+    """``--init``: load ``path``'s weights into ``model`` for fine-tuning, or a one-line error
+    (ending in ``fix``) when the checkpoint's ``config`` differs from this run's."""
+    from ..errors import UsageError
+    from ..perception import checkpoint
+    _, ck = checkpoint.load(path, expect=expect)
+    theirs = {k: ck["config"].get(k) for k in config}
+    if theirs != config:
+        diff = ", ".join(f"{k}: {theirs[k]} here {config[k]}" for k in config
+                         if theirs[k] != config[k])
+        raise UsageError(f"{path}: --init needs a checkpoint of the same model ({diff}); {fix}")
+    model.load_state_dict(ck["state_dict"])
+
+
 def state_path(out) -> Path:
     """Where a trainer keeps its resumable state: beside the checkpoint, ``.state`` added."""
     out = Path(out)

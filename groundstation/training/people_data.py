@@ -36,6 +36,8 @@ from .heading_data import walking_world
 FRAMES_PER_WORLD = 60
 MIN_BOX_H = 8  # px: smaller people are not labelled (nor expected to be found)
 MIN_DISTANCE_M = 0.6  # nearer, a body part beside the lens projects across the whole frame
+WALKER_M = (1.2, 7.0)  # camera to the walker a frame is taken near, metres
+NEAR_M = (MIN_DISTANCE_M, WALKER_M[0])  # ... for the ``near`` share
 
 
 def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
@@ -110,8 +112,7 @@ def _camera_pose(m, world, rng, near: float = 0.0) -> tuple[float, float, float,
     states = world.people_states()
     if rng.random() < 0.8 and states:
         px, py, walk = states[int(rng.integers(len(states)))]
-        close = near > 0 and rng.random() < near
-        lo, hi = (MIN_DISTANCE_M, 1.2) if close else (1.2, 7.0)
+        lo, hi = NEAR_M if near > 0 and rng.random() < near else WALKER_M
         angle, dist = float(rng.uniform(-math.pi, math.pi)), float(rng.uniform(lo, hi))
         for shrink in (1.0, 0.7, 0.45):
             d = max(lo, dist * shrink)

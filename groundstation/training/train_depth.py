@@ -24,7 +24,7 @@ from torch.utils.data.distributed import DistributedSampler
 
 from ..errors import UsageError
 from ..perception import checkpoint
-from . import resume, save_state, state_path
+from . import init_from, resume, save_state, state_path
 from ..perception.discretization import Discretization
 from ..perception.nsidora import NSIDORNet, TwoStreamNet, flow_input, ordinal_loss
 from .depth_data import DepthFrames
@@ -105,7 +105,8 @@ def train(args) -> dict:
                                  "d_high": disc.d_high, "D0": disc.D0, "DK": disc.DK}}
     model = TwoStreamNet() if kind == "two-stream" else NSIDORNet(disc.K, args.head)
     if args.init:
-        _init_from(model, args.init, config)
+        init_from(model, args.init, config,
+                  "pass the matching --model/--head/--discretization")
     model = model.to(memory_format=torch.channels_last)
     device = "cpu"  # autocast's device type; the model stays on the CPU here
     train_set = DepthFrames(args.data, "train")
@@ -208,19 +209,6 @@ def validate(model, frames: DepthFrames, disc, kind, args) -> dict:
         trues.append(batch[-1].numpy())
     model.train()
     return evaluate_predictions(np.concatenate(preds), np.concatenate(trues), disc)
-
-
-def _init_from(model, path: str, config: dict) -> None:
-    """Load ``path``'s weights into ``model`` for fine-tuning, or a one-line error when the
-    checkpoint is another model, head or discretization."""
-    _, ck = checkpoint.load(path)
-    theirs = {k: ck["config"].get(k) for k in config}
-    if theirs != config:
-        diff = ", ".join(f"{k}: {theirs[k]} here {config[k]}" for k in config
-                         if theirs[k] != config[k])
-        raise UsageError(f"{path}: --init needs a checkpoint of the same model ({diff}); "
-                         f"pass the matching --model/--head/--discretization")
-    model.load_state_dict(ck["state_dict"])
 
 
 def _meta(args, record, history) -> dict:

@@ -22,7 +22,7 @@ import torch
 from ..errors import UsageError
 from ..perception import checkpoint
 from ..perception.people_net import HEIGHT, WIDTH, PeopleNet, loss, targets
-from . import resume, save_state, state_path, to_batch
+from . import init_from, resume, save_state, state_path, to_batch
 from .people_data import PeopleFrames
 
 HUE, SAT_VAL = 10, 50
@@ -59,11 +59,7 @@ def train(args) -> dict:
     config = {"width": args.width}
     model = PeopleNet(args.width).to(memory_format=torch.channels_last)
     if getattr(args, "init", None):
-        _, ck = checkpoint.load(args.init, expect="people")
-        if ck["config"].get("width") != args.width:
-            raise UsageError(f"{args.init}: --init needs a detector of the same --width "
-                             f"({ck['config'].get('width')} there, {args.width} here)")
-        model.load_state_dict(ck["state_dict"])
+        init_from(model, args.init, config, "pass the same --width", expect="people")
     sets = [PeopleFrames(d) for d in args.data]
     images = np.concatenate([s.images for s in sets])
     boxes = [b for s in sets for b in s.boxes]
