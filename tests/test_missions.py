@@ -1,6 +1,9 @@
 """The mission evaluator: random missions flown end to end, and its report."""
 import json
 
+import pytest
+
+from groundstation.evaluation import missions as em
 from groundstation.evaluation.missions import (Mission, Outcome, evaluate, fly, make_missions,
                                                plot, summary)
 from groundstation.maps import load_map
@@ -66,3 +69,22 @@ def test_a_mission_flown_twice_flies_the_same_path():
                    if m.obstacles and m.people)
     a, b = fly(mission), fly(mission)
     assert a.trajectory == b.trajectory and a.people == b.people and len(a.trajectory) > 50
+
+
+def test_a_flight_stopped_by_the_user_ends_the_evaluation(monkeypatch):
+    # Each flight lands on Ctrl-C or SIGTERM; the evaluation then ended that mission only and
+    # flew the next (`kill` on `eval missions` did not stop it).
+    from groundstation.errors import InterruptedFlight
+    from groundstation.sim import dryrun
+    flown = []
+
+    def stopped(*args, **kwargs):
+        flown.append(1)
+        return dryrun.DryRunResult(None, InterruptedFlight("terminated (SIGTERM)", 143), 0.0,
+                                   False, "")
+    monkeypatch.setattr(dryrun, "dry_run", stopped)
+    missions = em.make_missions(["maps/lab.yaml"], 3, seed=0)
+    with pytest.raises(InterruptedFlight):
+        em.run(missions, "oracle", jobs=1)
+    assert flown == [1]
+

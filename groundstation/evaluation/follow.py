@@ -8,14 +8,14 @@ gives the same walk, walker and world to both arms of the ablation.
 """
 from __future__ import annotations
 
-import concurrent.futures
 import json
-import multiprocessing
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+
+from . import fly_all, stop_if_interrupted
 
 
 @dataclass
@@ -54,6 +54,7 @@ def follow_one(walk: Walk) -> WalkOutcome:
     r = dry_run_follow(load_map(walk.map), seed=walk.seed, detector=s["detector"],
                        heading_model=s["heading"], model=model,
                        feed_forward=walk.feed_forward, progress=lambda line: None)
+    stop_if_interrupted(r.error)
     return WalkOutcome(Path(walk.map).stem, walk.seed, walk.feed_forward, r.in_view,
                        r.distance_error_m, r.collisions, r.walk_m,
                        str(r.error) if r.error else None, r.wall_s)
@@ -74,16 +75,7 @@ def evaluate(maps: list[str], n: int, seed: int, detector: str, heading: str | N
                  f"{100 * o.in_view:.0f} %, distance error {o.distance_error_m:.2f} m, "
                  f"collisions {o.collisions}" + (f" ({o.error})" if o.error else ""))
 
-    if jobs <= 1:
-        _init(detector, heading, perception)
-        for w in walks:
-            done(follow_one(w))
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(jobs, ctx, _init,
-                                                    (detector, heading, perception)) as pool:
-            for o in pool.map(follow_one, walks):
-                done(o)
+    fly_all(follow_one, walks, jobs, _init, (detector, heading, perception), done)
     result = {"walks": len(outcomes), "wall_s": time.monotonic() - wall0, "detector": detector,
               "heading": heading, "perception": perception}
     for ff in (True, False):

@@ -11,10 +11,8 @@ metre of route at 0.6 m/s).
 """
 from __future__ import annotations
 
-import concurrent.futures
 import json
 import math
-import multiprocessing
 import os
 import time
 from dataclasses import asdict, dataclass, field
@@ -118,6 +116,7 @@ def fly(mission: Mission, model=None) -> Outcome:
     from ..maps import Obstacle, load_map
     from ..planner import plan
     from ..sim.dryrun import dry_run
+    from . import stop_if_interrupted
 
     m = load_map(mission.map)
     route = plan(m, mission.goal, mission.start)
@@ -128,6 +127,7 @@ def fly(mission: Mission, model=None) -> Outcome:
                 [(q.path, q.speed) for q in m.people],
                 progress=log.append, limit_s=mission.limit_s,
                 config=_CONFIG or FlightConfig())
+    stop_if_interrupted(r.error)
     path = sum(math.dist(a[1:], b[1:]) for a, b in zip(r.trajectory, r.trajectory[1:]))
     if r.crashed:
         cause = f"collision: {r.crash_reason}"
@@ -152,23 +152,16 @@ def _fly_in_worker(mission: Mission) -> Outcome:
 def run(missions: list[Mission], perception: str, jobs: int = 1, on_done=None,
         detector: str = "people", config=None) -> list[Outcome]:
     """Fly every mission (``jobs`` processes); ``on_done(outcome)`` as each ends."""
-    outcomes = []
-    if jobs <= 1:
-        _init_worker(perception, detector, config)
-        for mission in missions:
-            outcomes.append(fly(mission))
-            on_done and on_done(outcomes[-1])
-        return outcomes
-    ctx = multiprocessing.get_context("spawn")  # MuJoCo's GL contexts and torch want fresh ones
-    with concurrent.futures.ProcessPoolExecutor(jobs, ctx, _init_worker,
-                                                (perception, detector, config)) as pool:
-        for outcome in pool.map(_fly_in_worker, missions):
-            outcomes.append(outcome)
-            on_done and on_done(outcome)
+    from . import fly_all
+    outcomes: list[Outcome] = []
+
+    def done(o: Outcome):
+        outcomes.append(o)
+        on_done and on_done(o)
+    fly_all(_fly_in_worker, missions, jobs, _init_worker, (perception, detector, config), done)
     return outcomes
 
 
-# ---------------------------------------------------------------------- the report
 def summary(outcomes: list[Outcome], wall_s: float) -> dict:
     n = len(outcomes)
     ok = [o for o in outcomes if o.success]
