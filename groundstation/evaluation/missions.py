@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import fly_all, stop_if_interrupted
+
 SUCCESS_RADIUS_M = 0.5
 MAX_ROUTE_M = 60.0  # one battery
 GAP_M = 0.9  # the least free width beside a random box
@@ -116,7 +118,6 @@ def fly(mission: Mission, model=None) -> Outcome:
     from ..maps import Obstacle, load_map
     from ..planner import plan
     from ..sim.dryrun import dry_run
-    from . import stop_if_interrupted
 
     m = load_map(mission.map)
     route = plan(m, mission.goal, mission.start)
@@ -152,7 +153,6 @@ def _fly_in_worker(mission: Mission) -> Outcome:
 def run(missions: list[Mission], perception: str, jobs: int = 1, on_done=None,
         detector: str = "people", config=None) -> list[Outcome]:
     """Fly every mission (``jobs`` processes); ``on_done(outcome)`` as each ends."""
-    from . import fly_all
     outcomes: list[Outcome] = []
 
     def done(o: Outcome):
@@ -162,6 +162,7 @@ def run(missions: list[Mission], perception: str, jobs: int = 1, on_done=None,
     return outcomes
 
 
+# ---------------------------------------------------------------------- the report
 def summary(outcomes: list[Outcome], wall_s: float) -> dict:
     n = len(outcomes)
     ok = [o for o in outcomes if o.success]
