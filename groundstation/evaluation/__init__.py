@@ -5,6 +5,8 @@ import concurrent.futures
 import multiprocessing
 from typing import Callable, Iterable
 
+from ..errors import InterruptedFlight
+
 
 def fly_all(fly: Callable, items: Iterable, jobs: int, init: Callable, initargs: tuple,
             on_done: Callable) -> None:
@@ -26,6 +28,5 @@ def fly_all(fly: Callable, items: Iterable, jobs: int, init: Callable, initargs:
 
 def stop_if_interrupted(error) -> None:
     """Raise ``error`` when it says the flight was stopped by the user (see ``fly_all``)."""
-    from ..errors import InterruptedFlight
     if isinstance(error, InterruptedFlight):
         raise error

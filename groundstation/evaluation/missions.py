@@ -146,10 +146,6 @@ def fly(mission: Mission, model=None) -> Outcome:
                    round(r.wall_s, 2), [list(p) for p in r.trajectory], r.people, log)
 
 
-def _fly_in_worker(mission: Mission) -> Outcome:
-    return fly(mission)
-
-
 def run(missions: list[Mission], perception: str, jobs: int = 1, on_done=None,
         detector: str = "people", config=None) -> list[Outcome]:
     """Fly every mission (``jobs`` processes); ``on_done(outcome)`` as each ends."""
@@ -158,7 +154,7 @@ def run(missions: list[Mission], perception: str, jobs: int = 1, on_done=None,
     def done(o: Outcome):
         outcomes.append(o)
         on_done and on_done(o)
-    fly_all(_fly_in_worker, missions, jobs, _init_worker, (perception, detector, config), done)
+    fly_all(fly, missions, jobs, _init_worker, (perception, detector, config), done)
     return outcomes
 
 
