@@ -601,11 +601,11 @@ def cmd_eval_missions(args) -> int:
         make_detector(args.detector)  # a missing or bad detector fails here, not in a worker
     people = f" + {args.detector}" if fused else ""
     print(f"{args.n} missions on {', '.join(Path(p).stem for p in args.maps)} (seed "
-          f"{args.seed}), perception: {Path(perception).name}{people}, {args.jobs} "
+          f"{args.seed}{', nobody walking' if args.no_walkers else ''}), perception: {Path(perception).name}{people}, {args.jobs} "
           f"process(es)", flush=True)
     result = evaluate(args.maps, args.n, args.seed, perception, args.jobs, args.out,
                       progress=lambda line: print(line, flush=True), detector=args.detector,
-                      config=_flight_config(args))
+                      config=_flight_config(args), walkers=not args.no_walkers)
     causes = ", ".join(f"{k} {v}" for k, v in result["failures"].items()) or "none"
     print(f"success {result['successes']}/{result['missions']} "
           f"({100 * result['success_rate']:.0f} %), collisions {result['collisions']}, "
@@ -1151,6 +1151,11 @@ def build_parser() -> argparse.ArgumentParser:
     emissions.add_argument("--no-closing", action="store_true", help=NO_CLOSING_HELP)
     emissions.add_argument("--looming", action="store_true", help=LOOMING_HELP)
     emissions.add_argument("--no-relocalise", action="store_true", help=NO_RELOCALISE_HELP)
+    emissions.add_argument("--no-walkers", action="store_true",
+                           help="the same missions with nobody walking (neither the extra "
+                                "walkers nor the map's own): to compare two versions of the "
+                                "flight on boxes and walls, where only the change moves a "
+                                "flight (walkers keep their own clock)")
     emissions.add_argument("--jobs", type=_positive_int, default=2,
                            help="missions flown at once, one process each (default 2)")
     emissions.add_argument("--out", metavar="DIR",

@@ -88,3 +88,27 @@ def test_a_flight_stopped_by_the_user_ends_the_evaluation(monkeypatch):
         em.run(missions, "oracle", jobs=1)
     assert flown == [1]
 
+
+
+def test_missions_without_walkers_are_the_same_missions_with_nobody_walking(monkeypatch):
+    # For comparing two versions of the flight: walkers keep their own clock, so any change
+    # moves every later meeting with them; without them only the change moves a flight.
+    from groundstation.errors import InterruptedFlight
+    from groundstation.sim import dryrun
+    walked, empty = make_missions(MAPS, 9, 0), make_missions(MAPS, 9, 0, walkers=False)
+    assert any(m.people for m in walked) and not any(m.people for m in empty)
+    for a, b in zip(walked, empty):
+        assert (a.map, a.start, a.goal, a.world_seed, a.obstacles, a.limit_s) == \
+            (b.map, b.start, b.goal, b.world_seed, b.obstacles, b.limit_s)
+    seen = []
+
+    def record(*args, people, **kwargs):
+        seen.append(people)
+        return dryrun.DryRunResult(None, InterruptedFlight("interrupted (SIGINT)", 130), 0.0,
+                                   False, "")
+    monkeypatch.setattr(dryrun, "dry_run", record)
+    lab = [m for m in empty if m.map == "maps/lab.yaml"][0]
+    assert load_map(lab.map).people  # the lab has walkers of its own ...
+    with pytest.raises(InterruptedFlight):
+        fly(lab)
+    assert seen == [[]]  # ... and they stay home too

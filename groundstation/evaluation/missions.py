@@ -39,6 +39,7 @@ class Mission:
     obstacles: list = field(default_factory=list)  # [[x0, y0, x1, y1, height], …]
     people: list = field(default_factory=list)  # [[[x, y], [x, y]], speed]
     limit_s: float = 0.0
+    map_people: bool = True  # the map's own walkers walk too
 
 
 @dataclass
@@ -59,7 +60,10 @@ class Outcome:
 
 
 def make_missions(maps: list[str], n: int, seed: int, min_route_m: float = 3.0,
-                  max_route_m: float = MAX_ROUTE_M) -> list[Mission]:
+                  max_route_m: float = MAX_ROUTE_M, walkers: bool = True) -> list[Mission]:
+    """``walkers=False``: the same missions (places, boxes, looks) with nobody walking, so
+    that two versions of the flight compared on them differ only where the change acts
+    (walkers keep their own clock, and any change moves every later meeting with them)."""
     from ..control.flight import FlightConfig
     from ..maps import load_map
     from ..mission import time_limit
@@ -85,8 +89,9 @@ def make_missions(maps: list[str], n: int, seed: int, min_route_m: float = 3.0,
                             for _ in range(int(rng.integers(0, 3))))]
         out.append(Mission(i, path, route.places[0].id, route.places[-1].id,
                            round(route.length, 2), int(rng.integers(1 << 30)),
-                           [[*o.min, *o.max, o.height] for o in boxes], people,
-                           round(time_limit(route, FlightConfig().cruise), 1)))
+                           [[*o.min, *o.max, o.height] for o in boxes],
+                           people if walkers else [],
+                           round(time_limit(route, FlightConfig().cruise), 1), walkers))
     return out
 
 
@@ -125,7 +130,7 @@ def fly(mission: Mission, model=None) -> Outcome:
     r = dry_run(m, route, seed=mission.world_seed, model=model if model is not None else _MODEL,
                 obstacles=[Obstacle((o[0], o[1]), (o[2], o[3]), o[4]) for o in mission.obstacles],
                 people=[(tuple(map(tuple, p)), s) for p, s in mission.people] +
-                [(q.path, q.speed) for q in m.people],
+                [(q.path, q.speed) for q in m.people if mission.map_people],
                 progress=log.append, limit_s=mission.limit_s,
                 config=_CONFIG or FlightConfig())
     stop_if_interrupted(r.error)
@@ -257,8 +262,8 @@ def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
 
 def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
              out: Path | None = None, progress=print, detector: str = "people",
-             config=None, **route_limits) -> dict:
-    missions = make_missions(maps, n, seed, **route_limits)
+             config=None, walkers: bool = True, **route_limits) -> dict:
+    missions = make_missions(maps, n, seed, walkers=walkers, **route_limits)
     t0 = time.monotonic()
     done = [0]
 
