@@ -620,6 +620,16 @@ def cmd_eval_missions(args) -> int:
     return 0
 
 
+def cmd_eval_compare(args) -> int:
+    from .evaluation.compare import compare, load_run, report
+
+    result = compare(load_run(args.a), load_run(args.b))
+    report(result, args.a, args.b)
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
 # ---------------------------------------------------------------------- camera, model
 def cmd_camera_check(args) -> int:
     import asyncio
@@ -1159,9 +1169,23 @@ def build_parser() -> argparse.ArgumentParser:
     emissions.add_argument("--jobs", type=_positive_int, default=2,
                            help="missions flown at once, one process each (default 2)")
     emissions.add_argument("--out", metavar="DIR",
-                           help="write missions.jsonl, a log per mission, a PNG per failure")
+                           help="write missions.jsonl, a log per mission, a PNG per failure "
+                                "(each as its mission ends: a stopped run keeps them)")
     emissions.add_argument("--json", action="store_true", help="last line: one JSON object")
     emissions.set_defaults(func=cmd_eval_missions)
+
+    ecompare = eval_sub.add_parser(
+        "compare", help="two `eval missions` runs of the same missions, mission by mission",
+        description="Pairs the missions two runs of `eval missions --out` both flew (the same "
+                    "--maps, --seed and --no-walkers; a run stopped part way will do): how "
+                    "many flew alike, which the second run fixed and which it broke, and a "
+                    "sign test of that split. Over 100 missions two versions of the flight "
+                    "differ by two or three collisions by chance alone; judge a change on "
+                    "the missions it changed.")
+    ecompare.add_argument("a", metavar="RUN_A", help="the first run's --out folder (the base)")
+    ecompare.add_argument("b", metavar="RUN_B", help="the second run's --out folder (the change)")
+    ecompare.add_argument("--json", action="store_true", help="last line: one JSON object")
+    ecompare.set_defaults(func=cmd_eval_compare)
 
     camera_sub = _group(sub, "camera", "check a camera", "CAMERACOMMAND")
     ccheck = camera_sub.add_parser(

@@ -112,3 +112,70 @@ def test_missions_without_walkers_are_the_same_missions_with_nobody_walking(monk
     with pytest.raises(InterruptedFlight):
         fly(lab)
     assert seen == [[]]  # ... and they stay home too
+
+
+def test_a_stopped_run_keeps_the_missions_it_flew(tmp_path, monkeypatch):
+    from groundstation.errors import InterruptedFlight
+    from groundstation.sim import dryrun
+    results = iter([dryrun.DryRunResult(None, None, 0.2, False, "", [(0, 0, 0), (1, 1, 0)]),
+                    dryrun.DryRunResult(None, InterruptedFlight("terminated (SIGTERM)", 143),
+                                        0.0, False, "")])
+    monkeypatch.setattr(dryrun, "dry_run", lambda *a, **k: next(results))
+    with pytest.raises(InterruptedFlight):
+        evaluate(["maps/lab.yaml"], 3, 0, "oracle", jobs=1, out=tmp_path, progress=print)
+    rows = (tmp_path / "missions.jsonl").read_text().splitlines()
+    assert len(rows) == 1 and json.loads(rows[0])["success"]
+
+
+def _run(tmp_path, name, results, missions=None):
+    """A run's missions.jsonl: ``results`` (success, cause, flight s) per mission."""
+    missions = missions or make_missions(MAPS, len(results), 0, walkers=False)
+    out = tmp_path / name
+    em.start_logs(out)
+    for mission, (ok, cause, flight) in zip(missions, results):
+        em.write_log(out, Outcome(mission, ok, cause, cause.startswith("collision"), flight,
+                                  10.0, 0.1, 0.3, flight, 1.0, [[0, 0, 0], [1, 1, 1]], []))
+    return out
+
+
+def test_two_runs_are_compared_mission_by_mission(tmp_path, capsys):
+    from groundstation.evaluation.compare import compare, load_run, report, sign_test
+    base = [(True, "", 30.0)] * 10
+    a = _run(tmp_path, "a", [(False, "collision: hit an obstacle", 12.0), (False, "timeout", 90.0),
+                             *base[2:]])
+    b = _run(tmp_path, "b", [(True, "", 33.0), (False, "timeout", 90.0), (True, "", 31.0),
+                             (False, "collision: hit a wall", 9.0), *base[4:]])
+    with (b / "missions.jsonl").open("a") as fh:
+        fh.write('{"mission": {"ind')  # the line a stopped run was writing
+    r = compare(load_run(a), load_run(b))
+    assert r["missions"] == 10 and r["same_flight"] == 7 and r["changed"] == [1, 3, 4]
+    assert r["fixed"] == [1] and r["broken"] == [4] and r["both_failed"] == [2]
+    assert (r["a"]["collisions"], r["b"]["collisions"]) == (1, 1)
+    assert r["p_value"] == 1.0
+    assert sign_test(6, 0) == pytest.approx(2 / 64) and sign_test(0, 0) == 1.0
+    report(r, "a", "b")
+    assert "fixed by B (1): 1: collision: hit an obstacle" in capsys.readouterr().out
+
+
+def test_runs_of_other_missions_are_not_compared(tmp_path):
+    from groundstation.errors import UsageError
+    from groundstation.evaluation.compare import compare, load_run
+    a = _run(tmp_path, "a", [(True, "", 30.0)] * 3)
+    b = _run(tmp_path, "b", [(True, "", 30.0)] * 3, make_missions(MAPS, 3, 0))  # walkers
+    with pytest.raises(UsageError, match="mission 1 is not the same mission"):
+        compare(load_run(a), load_run(b))
+    with pytest.raises(UsageError, match="no missions.jsonl"):
+        load_run(tmp_path / "nowhere")
+
+
+def test_eval_compare_prints_the_verdict_and_refuses_a_missing_run(tmp_path, capsys):
+    from groundstation import cli
+    a = _run(tmp_path, "a", [(True, "", 30.0)] * 2)
+    b = _run(tmp_path, "b", [(True, "", 30.0), (False, "timeout", 90.0)])
+    assert cli.main(["eval", "compare", str(a), str(b), "--json"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert "broken by B (1): 2: timeout" in "\n".join(out)
+    assert json.loads(out[-1])["broken"] == [2]
+    assert cli.main(["eval", "compare", str(a), str(tmp_path / "nowhere")]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no missions.jsonl" in err[0]

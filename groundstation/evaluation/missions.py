@@ -188,21 +188,22 @@ def summary(outcomes: list[Outcome], wall_s: float) -> dict:
             "wall_s": round(wall_s, 1)}
 
 
-def write_logs(out: Path, outcomes: list[Outcome]) -> None:
-    """missions.jsonl (one line per mission), mission-NNN.log (its progress lines), and a
-    PNG of each failed mission's trajectory on its map."""
+def start_logs(out: Path) -> None:
+    """A fresh ``out``: an empty missions.jsonl for ``write_log`` to add to."""
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / "missions.jsonl.tmp"
-    with tmp.open("w") as fh:
-        for o in outcomes:
-            row = asdict(o)
-            row.pop("log")
-            fh.write(json.dumps(row) + "\n")
-    os.replace(tmp, out / "missions.jsonl")
-    for o in outcomes:
-        (out / f"mission-{o.mission.index:03d}.log").write_text("\n".join(o.log) + "\n")
-        if not o.success:
-            plot(o, out / f"mission-{o.mission.index:03d}.png")
+    (out / "missions.jsonl").write_text("")
+
+
+def write_log(out: Path, o: Outcome) -> None:
+    """As each mission ends (a stopped run keeps what it flew): its line in missions.jsonl,
+    mission-NNN.log (its progress lines) and, when it failed, a PNG of its trajectory."""
+    row = asdict(o)
+    row.pop("log")
+    with (out / "missions.jsonl").open("a") as fh:
+        fh.write(json.dumps(row) + "\n")
+    (out / f"mission-{o.mission.index:03d}.log").write_text("\n".join(o.log) + "\n")
+    if not o.success:
+        plot(o, out / f"mission-{o.mission.index:03d}.png")
 
 
 def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
@@ -267,7 +268,12 @@ def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
     t0 = time.monotonic()
     done = [0]
 
+    if out is not None:
+        start_logs(Path(out))
+
     def report(o: Outcome):
+        if out is not None:
+            write_log(Path(out), o)
         done[0] += 1
         what = "ok" if o.success else o.cause
         progress(f"[{done[0]:3d}/{n}] {Path(o.mission.map).stem}: {o.mission.start} → "
@@ -277,6 +283,5 @@ def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
     outcomes = run(missions, perception, jobs, report, detector, config)
     result = summary(outcomes, time.monotonic() - t0)
     if out is not None:
-        write_logs(Path(out), outcomes)
         (Path(out) / "summary.json").write_text(json.dumps(result, indent=1))
     return result
