@@ -360,31 +360,6 @@ def test_the_closing_memory_forgets_on_a_turn_and_after_reading_further_while_st
     assert out.centre == pytest.approx(2.5)  # turned away: what was ahead is not ahead now
 
 
-@pytest.mark.parametrize("people", [(False, False, False), (False, True, False)])
-def test_a_doubted_closing_memory_holds_on_a_near_reading_and_forgets_on_a_far_one(people):
-    # A box face 0.1-0.3 m off that fills the frame reads 0.6-1.4 m (seed 0 mission 58,
-    # seed 1 missions 82, 84): forgotten on that after 1 s, the drone crept into it.
-    from groundstation.control.closing import ClosingConfig, ClosingMemory
-    mem = ClosingMemory(config=ClosingConfig(doubt_s=3.0, doubt_m=1.5))
-    _approach(mem, [lambda x: 1.0] * 40)
-    p = mem._last
-    held = []
-    for k in range(1, 70):  # stopped, reading 1.2 m
-        t = p.t + 0.05 * k
-        out = mem(WindowDistances(t, 3.0, 1.2, 3.0, "test", people), replace(p, t=t, vx=0.0))
-        held.append((0.05 * k, out.centre))
-    assert all(c < 0.3 for s, c in held if s < 2.9)
-    assert all(c == pytest.approx(1.2) for s, c in held if s > 3.1)  # not held for good
-    mem = ClosingMemory(config=ClosingConfig(doubt_s=3.0, doubt_m=1.5))
-    _approach(mem, [lambda x: 1.0] * 40)
-    p = mem._last
-    for k in range(1, 26):  # reading 1.6 m: it moved, or was misread: free after 1 s
-        t = p.t + 0.05 * k
-        out = mem(WindowDistances(t, 3.0, 1.6, 3.0, "test", people), replace(p, t=t, vx=0.0))
-        if 0.05 * k < 1.0 or 0.05 * k > 1.15:
-            assert out.centre < 0.3 if 0.05 * k < 1.0 else out.centre == pytest.approx(1.6)
-
-
 def test_the_controller_stops_short_of_a_misread_face():
     from groundstation.control.closing import ClosingMemory
     m = _hall()

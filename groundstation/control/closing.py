@@ -60,8 +60,6 @@ class ClosingConfig:
     aside_m: float = 0.3  # moved this far across the line of flight: forget
     turn_deg: float = 10.0  # turned this far from it: forget
     forget_s: float = 1.0  # not closing in for this long, reading further away: forget
-    doubt_m: float = 1.5  # ... where further away means at least this far (with doubt_s)
-    doubt_s: float | None = None  # ... and a nearer "further" reading forgets after this long
     still_m_s: float = 0.05  # m/s along the axis counted as not closing in
     margin_m: float = 0.15  # how much further a reading must be to count as "further away"
     support: int = 4  # recorded places this close together before their place counts ...
@@ -101,7 +99,6 @@ class ClosingMemory:
         self._trusted = math.inf  # m along the axis from the line's start: the nearest looming
         self.ahead = math.inf  # m along the axis from the line's start: _nearest_supported
         self._further_since: float | None = None
-        self._far_since: float | None = None
 
     def _moved(self, pose: Pose) -> None:
         if self._last is None:
@@ -155,15 +152,10 @@ class ClosingMemory:
         if not closing and med > self.ahead - self.flown + cfg.margin_m:
             if self._further_since is None:
                 self._further_since = d.t
-            if cfg.doubt_s is not None and med < cfg.doubt_m:
-                self._far_since = None
-            elif self._far_since is None:
-                self._far_since = d.t
-            far_long = self._far_since is not None and d.t - self._far_since >= cfg.forget_s
-            if far_long or cfg.doubt_s is not None and d.t - self._further_since >= cfg.doubt_s:
+            if d.t - self._further_since >= cfg.forget_s:
                 self._forget()
         else:
-            self._further_since = self._far_since = None
+            self._further_since = None
 
     def _nearest_supported(self) -> float:
         """The nearest place ``support`` recorded places agree on (their median)."""
