@@ -600,8 +600,9 @@ def cmd_eval_missions(args) -> int:
         from .perception.people import make_detector
         make_detector(args.detector)  # a missing or bad detector fails here, not in a worker
     people = f" + {args.detector}" if fused else ""
+    nobody = ", nobody walking" if args.no_walkers else ""
     print(f"{args.n} missions on {', '.join(Path(p).stem for p in args.maps)} (seed "
-          f"{args.seed}{', nobody walking' if args.no_walkers else ''}), perception: {Path(perception).name}{people}, {args.jobs} "
+          f"{args.seed}{nobody}), perception: {Path(perception).name}{people}, {args.jobs} "
           f"process(es)", flush=True)
     result = evaluate(args.maps, args.n, args.seed, perception, args.jobs, args.out,
                       progress=lambda line: print(line, flush=True), detector=args.detector,
