@@ -34,6 +34,12 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _mission_numbers(text: str) -> list[int]:
+    """``--only 42,58``: mission numbers, 1 or more, comma-separated."""
+    return [_positive_int(part) for part in text.split(",") if part.strip()] or \
+        [_positive_int(text)]
+
+
 def _port(text: str) -> int:
     value = _positive_int(text)
     if value > 65535:
@@ -125,6 +131,8 @@ NO_CLOSING_HELP = ("trust each frame's obstacle reading as it is: no closing mem
 LOOMING_HELP = ("also measure the distance ahead by how fast it grows in the picture as the "
                 "drone creeps toward it (experimental, off by default: in eval missions it was "
                 "no safer; docs/flight.md)")
+PARALLAX_HELP = ("also measure the distance ahead by how fast it sweeps across the picture as "
+                 "the drone slides sideways (experimental, off by default; docs/flight.md)")
 NO_RELOCALISE_HELP = ("fly on the Flow deck's position estimate as it is (by default it is "
                       "corrected across each corridor from where the side windows see its "
                       "walls; docs/flight.md)")
@@ -261,7 +269,7 @@ def _flight_config(args, **more):
     """The FlightConfig of ``fly``'s and ``eval missions``' --no-* options (and ``more``)."""
     from .control.flight import FlightConfig
     return FlightConfig(closing=not args.no_closing, relocalise=not args.no_relocalise,
-                        looming=args.looming, **more)
+                        looming=args.looming, parallax=args.parallax, **more)
 
 
 def _fly_dry_run(args, m, route, goal, model) -> int:
@@ -601,12 +609,18 @@ def cmd_eval_missions(args) -> int:
         make_detector(args.detector)  # a missing or bad detector fails here, not in a worker
     people = f" + {args.detector}" if fused else ""
     nobody = ", nobody walking" if args.no_walkers else ""
-    print(f"{args.n} missions on {', '.join(Path(p).stem for p in args.maps)} (seed "
+    if args.only and max(args.only) > args.n:
+        raise UsageError(f"--only {max(args.only)}: there are only {args.n} missions "
+                                 f"(--n); give numbers from 1 to {args.n}")
+    which = f"missions {', '.join(map(str, sorted(set(args.only))))} of {args.n}" \
+        if args.only else f"{args.n} missions"
+    print(f"{which} on {', '.join(Path(p).stem for p in args.maps)} (seed "
           f"{args.seed}{nobody}), perception: {Path(perception).name}{people}, {args.jobs} "
           f"process(es)", flush=True)
     result = evaluate(args.maps, args.n, args.seed, perception, args.jobs, args.out,
                       progress=lambda line: print(line, flush=True), detector=args.detector,
-                      config=_flight_config(args), walkers=not args.no_walkers)
+                      config=_flight_config(args), walkers=not args.no_walkers,
+                      only=args.only)
     causes = ", ".join(f"{k} {v}" for k, v in result["failures"].items()) or "none"
     print(f"success {result['successes']}/{result['missions']} "
           f"({100 * result['success_rate']:.0f} %), collisions {result['collisions']}, "
@@ -687,6 +701,7 @@ def cmd_bench(args) -> int:
         "planner": ("timing the planner on generated maps (about 10 s)", lambda m: m.run()),
         "render": ("timing the simulated world (about 5 s)", lambda m: m.run()),
         "looming": ("rendering approaches to a box face (about 20 s)", lambda m: m.run()),
+        "parallax": ("rendering slides across a box face (about 30 s)", lambda m: m.run()),
         "pipeline": ("following a simulated walker in real time (about 30 s)",
                      lambda m: m.run(detector=args.detector)),
         "link": ("measuring the link (about 30 s)",
@@ -857,6 +872,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "file, or none (the obstacle network alone)")
     fly.add_argument("--no-closing", action="store_true", help=NO_CLOSING_HELP)
     fly.add_argument("--looming", action="store_true", help=LOOMING_HELP)
+    fly.add_argument("--parallax", action="store_true", help=PARALLAX_HELP)
     fly.add_argument("--no-relocalise", action="store_true", help=NO_RELOCALISE_HELP)
     fly.add_argument("--seed", type=int, default=0,
                      help="dry runs: textures, lights, people, sensor noise (default 0)")
@@ -1161,12 +1177,16 @@ def build_parser() -> argparse.ArgumentParser:
                                 "people (default), hog, FILE, or none")
     emissions.add_argument("--no-closing", action="store_true", help=NO_CLOSING_HELP)
     emissions.add_argument("--looming", action="store_true", help=LOOMING_HELP)
+    emissions.add_argument("--parallax", action="store_true", help=PARALLAX_HELP)
     emissions.add_argument("--no-relocalise", action="store_true", help=NO_RELOCALISE_HELP)
     emissions.add_argument("--no-walkers", action="store_true",
                            help="the same missions with nobody walking (neither the extra "
                                 "walkers nor the map's own): to compare two versions of the "
                                 "flight on boxes and walls, where only the change moves a "
                                 "flight (walkers keep their own clock)")
+    emissions.add_argument("--only", type=_mission_numbers, metavar="N,N,…",
+                           help="fly just these missions of the --n (1-based, as `eval "
+                                "compare` numbers them): to fly a failed one again")
     emissions.add_argument("--jobs", type=_positive_int, default=2,
                            help="missions flown at once, one process each (default 2)")
     emissions.add_argument("--out", metavar="DIR",
@@ -1211,7 +1231,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="measure speed and timing, print the figures")
     bench.add_argument("what", nargs="?", default="all",
                        choices=["link", "perception", "pipeline", "planner", "render", "looming",
-                                "all"],
+                                "parallax", "all"],
                        help="which benchmark (default all)")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--seconds", type=_seconds, default=10.0,

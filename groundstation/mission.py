@@ -39,6 +39,7 @@ from .errors import ConnectError, GroundstationError, NotAtGoalError, Perception
 from .maps import CorridorMap
 from .perception import ObstacleModel, run_obstacle_perception
 from .perception.looming import WithLooming
+from .perception.parallax import WithParallax
 from .planner import Route
 from .types import Pose, WindowDistances
 
@@ -125,6 +126,8 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
     limit_s = limit_s if limit_s is not None else time_limit(route, config.cruise)
     if config.looming and not getattr(model, "exact", False):
         model = WithLooming(model)
+    if config.parallax and not getattr(model, "exact", False):
+        model = WithParallax(model)
 
     async def body(distances, tasks, sup, t_takeoff):
         return await _follow(drone, camera, distances, tasks, m, route, config, zones, sup,

@@ -105,6 +105,9 @@ class WindowDistances:
     # 1/s: how fast the centre window grows in the picture (perception/looming.py); None
     # when not measured.
     expansion: float | None = None
+    # rad/s: how fast the centre window's content moves right in the picture
+    # (perception/parallax.py); None when not measured.
+    sweep: float | None = None
 
     def as_tuple(self) -> tuple[float, float, float]:
         return self.left, self.centre, self.right

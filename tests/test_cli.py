@@ -72,6 +72,15 @@ def test_bench_perception_times_both_networks_in_one_run():
     assert "heading" in perception.format_table(r)
 
 
+def test_bench_parallax_reads_a_face_slid_across():
+    from groundstation.bench import parallax
+    r = parallax.run(gaps=(0.3, 1.2), slides=parallax.SLIDES[:1])
+    near, far = r["slides"]
+    assert near["read"] > near["frames"] / 3 and abs(near["median_error_m"]) < 0.05
+    assert far["false_near"] == 0  # a face 1.2 m off is never read within 0.5 m
+    assert "sideways parallax" in parallax.format_table(r)
+
+
 def test_bench_looming_reads_a_face_approached_at_the_creep():
     from groundstation.bench import looming
     r = looming.run()

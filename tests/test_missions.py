@@ -114,6 +114,33 @@ def test_missions_without_walkers_are_the_same_missions_with_nobody_walking(monk
     assert seen == [[]]  # ... and they stay home too
 
 
+def test_only_flies_the_named_missions_as_they_are_in_the_whole_run(tmp_path, monkeypatch):
+    # To fly a failed mission again: `--only 2,3` of 5 flies missions 2 and 3 (1-based) as
+    # the whole run of 5 flies them, and logs them under their own numbers.
+    from groundstation.sim import dryrun
+    seeds = []
+
+    def record(m, route, *, seed, **kwargs):
+        seeds.append(seed)
+        return dryrun.DryRunResult(None, None, 0.2, False, "", [(0, 0, 0), (1, 1, 0)])
+    monkeypatch.setattr(dryrun, "dry_run", record)
+    whole = make_missions(MAPS, 5, 7)
+    result = evaluate(MAPS, 5, 7, "oracle", jobs=1, out=tmp_path, progress=print, only=[3, 2])
+    assert result["missions"] == 2
+    assert seeds == [whole[1].world_seed, whole[2].world_seed]
+    assert sorted(p.name for p in tmp_path.glob("mission-*.log")) == \
+        ["mission-001.log", "mission-002.log"]
+
+
+def test_eval_missions_refuses_a_mission_number_past_the_run(capsys):
+    from groundstation.cli import main
+    assert main(["eval", "missions", "--n", "5", "--only", "2,9", "--perception", "oracle"]) == 2
+    err = capsys.readouterr().err
+    assert "--only 9" in err and "1 to 5" in err
+    with pytest.raises(SystemExit):
+        main(["eval", "missions", "--only", "0"])
+
+
 def test_a_stopped_run_keeps_the_missions_it_flew(tmp_path, monkeypatch):
     from groundstation.errors import InterruptedFlight
     from groundstation.sim import dryrun

@@ -35,6 +35,12 @@ nearest is kept like a supported one (and forgotten with them). It comes on one 
 few (a turn, a plain patch, too slow a creep give none): acting on it only on the frame it
 came, the drone stopped and crept on by turns into a box it had measured at 0.3 m (mission
 36, 1-based).
+
+With ``--parallax`` (experimental, off by default), a third: how fast the window sweeps
+across the picture while the drone slides sideways (``perception/parallax.py``), made a
+distance with the sideways speed and turn between the two frames' times (from the poses of
+the ticks around them), kept like a time-to-contact one. It is for the slides of avoidance
+across a box's face, where time to contact measures nothing.
 """
 from __future__ import annotations
 
@@ -46,6 +52,7 @@ import numpy as np
 
 from ..maps import CorridorMap
 from ..perception.looming import looming_distance
+from ..perception.parallax import parallax_distance
 from ..types import Pose, WindowDistances
 from .relocalise import CentreWindow
 from .route import wrap
@@ -55,6 +62,9 @@ from .route import wrap
 class ClosingConfig:
     near_m: float = 1.5  # readings nearer than this are remembered (further ones are coarse)
     looming_m: float = 0.6  # a time-to-contact distance nearer than this is a place of its own
+    parallax_m: float = 0.5  # a sideways-parallax distance nearer than this is one too ...
+    parallax_of: int = 3  # ... the median of the last few (within ``parallax_s``)
+    parallax_s: float = 0.4
     creep_m_s: tuple[float, float] = (0.1, 0.25)  # ... measured at these forward speeds
     mapped_m: float = 0.4  # a reading within this of the map's walls is left to the map
     aside_m: float = 0.3  # moved this far across the line of flight: forget
@@ -85,6 +95,10 @@ class ClosingMemory:
         self._seen_t: float | None = None
         self._last: Pose | None = None
         self.looming = math.inf  # m: the last frame's time to contact × forward speed
+        self.parallax = math.inf  # m: the sideways speed over the sweep (median of the last few)
+        self._sweeps: deque[tuple[float, float]] = deque(maxlen=config.parallax_of)
+        self._poses: deque[Pose] = deque(maxlen=64)  # the last ticks' poses (motion between frames)
+        self._frame_t: float | None = None
         self._restart(None)
 
     def _restart(self, pose: Pose | None) -> None:
@@ -112,6 +126,33 @@ class ClosingMemory:
             if abs(self.aside) > self.cfg.aside_m or turned > self.cfg.turn_deg:
                 self._restart(pose)
         self._last = pose
+        self._poses.append(pose)
+
+    def _pose_at(self, t: float) -> Pose | None:
+        """The pose at ``t`` from the ticks' poses, linearly between the two around it."""
+        poses = self._poses
+        if not poses or t < poses[0].t:
+            return None
+        for a, b in zip(poses, list(poses)[1:]):
+            if a.t <= t <= b.t:
+                w = 0.0 if b.t == a.t else (t - a.t) / (b.t - a.t)
+                yaw = a.yaw + w * math.degrees(wrap(math.radians(b.yaw - a.yaw)))
+                return replace(a, t=t, x=a.x + w * (b.x - a.x), y=a.y + w * (b.y - a.y), yaw=yaw)
+        return poses[-1]
+
+    def _sideways(self, d: WindowDistances) -> float:
+        """Metres to what sweeps across the centre window as the drone slides, from the drone's
+        own motion between this frame and the last (``perception/parallax.py``); inf if none."""
+        t0, self._frame_t = self._frame_t, d.t
+        if d.sweep is None or t0 is None or d.t <= t0:
+            return math.inf
+        a, b = self._pose_at(t0), self._pose_at(d.t)
+        if a is None or b is None:
+            return math.inf
+        dt, yaw = d.t - t0, math.radians(0.5 * (a.yaw + b.yaw))
+        left = (-(b.x - a.x) * math.sin(yaw) + (b.y - a.y) * math.cos(yaw)) / dt
+        turn = wrap(math.radians(b.yaw - a.yaw)) / dt
+        return parallax_distance(d.sweep, left, turn)
 
     def mapped(self, pose: Pose) -> float:
         """Metres to the map's nearest wall in the centre window from ``pose``."""
@@ -139,9 +180,21 @@ class ClosingMemory:
         creeping = cfg.creep_m_s[0] <= forward <= cfg.creep_m_s[1]
         self.looming = loom if loom < cfg.looming_m and med < cfg.near_m and creeping and \
             not d.people[1] else math.inf
-        if self.looming < math.inf:
-            self._trusted = min(self._trusted, self.flown + self.looming)
-            self.ahead = min(self.ahead, self._trusted)
+        # Sliding sideways, how fast the window sweeps across the picture says how far it is
+        # (parallax.py): the same witness for the slides past a box's face. The same limits:
+        # near, with nobody in the window; a median of the last few against a stray match.
+        side = self._sideways(d)
+        while self._sweeps and self._sweeps[0][0] < d.t - cfg.parallax_s:
+            self._sweeps.popleft()
+        if math.isfinite(side) and not d.people[1]:
+            self._sweeps.append((d.t, side))
+        par = float(np.median([s for _, s in self._sweeps])) if len(self._sweeps) >= 2 \
+            else math.inf
+        self.parallax = par if par < cfg.parallax_m and med < cfg.near_m else math.inf
+        for witness in (self.looming, self.parallax):
+            if witness < math.inf:
+                self._trusted = min(self._trusted, self.flown + witness)
+                self.ahead = min(self.ahead, self._trusted)
         # Only closing in tells a reading wrong; only a thing the map does not show; and not
         # a person, who may be walking away. (Forgetting, below, goes on regardless: a
         # walker waits for a drone that hovers just ahead of them.)
@@ -175,4 +228,5 @@ class ClosingMemory:
         if d.t != self._seen_t:  # a new frame's reading (ticks outnumber frames)
             self._seen_t = d.t
             self._read(d, pose)
-        return replace(d, centre=min(d.centre, self.looming, max(0.0, self.ahead - self.flown)))
+        return replace(d, centre=min(d.centre, self.looming, self.parallax,
+                                     max(0.0, self.ahead - self.flown)))

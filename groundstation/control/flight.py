@@ -58,6 +58,7 @@ class FlightConfig:
     closing: bool = True  # check a learned model's readings against the approach (closing.py)
     person_memory_s: float = 3.0  # a person seen near stands there this long after (person_memory.py)
     looming: bool = False  # time to contact in the closing memory (closing.py; experimental)
+    parallax: bool = False  # sideways parallax in the closing memory (closing.py; experimental)
 
 
 @dataclass(frozen=True, slots=True)

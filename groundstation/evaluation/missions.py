@@ -263,8 +263,14 @@ def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
 
 def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
              out: Path | None = None, progress=print, detector: str = "people",
-             config=None, walkers: bool = True, **route_limits) -> dict:
+             config=None, walkers: bool = True, only: list[int] | None = None,
+             **route_limits) -> dict:
+    """``only``: fly just these of the ``n`` missions (1-based numbers, as `eval compare`
+    reports them): the same missions as in the whole run, each seeded by its own number."""
     missions = make_missions(maps, n, seed, walkers=walkers, **route_limits)
+    if only:
+        missions = [missions[k - 1] for k in sorted(set(only))]
+        n = len(missions)
     t0 = time.monotonic()
     done = [0]
 

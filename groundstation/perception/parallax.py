@@ -1,0 +1,122 @@
+"""How fast what is ahead sweeps across the picture while the drone slides sideways.
+
+NSIDORA reads a box face that fills the frame from its look alone, and misreads it steadily:
+in `eval missions` the drone slid across in front of box faces 0.1–0.3 m off that it read at
+0.5–2.0 m, and crept into them (seed 1 missions 18 and 33 without walkers; docs/NOTES.md).
+Sliding sideways at ``v`` makes a surface ``r`` ahead sweep across the picture at ``v / r``
+radians a second (plus the drone's own turn rate), however it looks: the motion parallax that
+looming (``looming.py``) is to flying forward.
+
+The sweep of the centre window is measured by phase correlation (``cv2.phaseCorrelate``, with
+a Hann window) between consecutive frames, on the middle half of the columns and the middle
+third of the rows: the band at the camera's height that NSIDORA's labels are taken along (the
+floor below sweeps faster, being nearer). Frames where the match is weak (a plain wall, a torn
+frame) or the shift too large to be one surface give none. The controller, which knows its
+own sideways speed and turn rate at the frames' times, makes a distance of it
+(``parallax_distance``; ``control/closing.py``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+
+from ..types import Frame, WindowDistances
+from . import ObstacleModel
+
+
+@dataclass(frozen=True)
+class ParallaxConfig:
+    scale: float = 0.5  # the picture is matched at this scale
+    hfov_deg: float = 90.0  # the camera's
+    min_match: float = 0.5  # the two bands' correlation, one moved onto the other, below this: no sweep
+    min_contrast: float = 2.0  # the band's standard deviation below this (levels): nothing to match
+    max_shift: float = 0.3  # shifted more than this fraction of the band's width: no sweep
+    max_dt_s: float = 0.2  # frames further apart than this are not compared
+
+
+class Parallax:
+    """Feed frames in order; ``update`` returns how fast the centre window's content moves
+    right in the picture (rad/s, the bearing's rate of fall) or None."""
+
+    def __init__(self, config: ParallaxConfig = ParallaxConfig()):
+        self.cfg = config
+        self._prev: tuple[float, np.ndarray] | None = None
+        self._hann: np.ndarray | None = None
+
+    def _band(self, image: np.ndarray) -> np.ndarray:
+        g = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+        g = cv2.resize(g, None, fx=self.cfg.scale, fy=self.cfg.scale, interpolation=cv2.INTER_AREA)
+        h, w = g.shape
+        rows = h // 3 & ~1  # (an odd count biases phaseCorrelate's sub-pixel peak by half a pixel)
+        return g[h // 3:h // 3 + rows, w // 4:3 * w // 4].astype(np.float32)
+
+    def update(self, t: float, image: np.ndarray) -> float | None:
+        cur = self._band(image)
+        prev, self._prev = self._prev, (t, cur)
+        if prev is None or prev[1].shape != cur.shape or not 0 < t - prev[0] <= self.cfg.max_dt_s \
+                or min(prev[1].std(), cur.std()) < self.cfg.min_contrast:
+            return None
+        if self._hann is None or self._hann.shape != cur.shape:
+            self._hann = cv2.createHanningWindow(cur.shape[::-1], cv2.CV_32F)
+        (dx, dy), _ = cv2.phaseCorrelate(prev[1], cur, self._hann)
+        # The peak's height says little in a band this small (two unrelated pictures reach
+        # 0.4 one time in a hundred): the match itself is checked, and its sub-pixel part
+        # (phaseCorrelate's is off by a quarter pixel in noise) refined on the gradients.
+        if abs(dx) > self.cfg.max_shift * cur.shape[1] or abs(dy) > self.cfg.max_shift * cur.shape[0]:
+            return None
+        a, b = _overlap(prev[1], cur, round(dx), round(dy))
+        if _correlation(a, b) < self.cfg.min_match:
+            return None
+        dx = round(dx) + _residual_shift(a, b)
+        focal = (image.shape[1] * self.cfg.scale / 2) / math.tan(math.radians(self.cfg.hfov_deg) / 2)
+        return float(dx / focal / (t - prev[0]))
+
+
+def _overlap(a: np.ndarray, b: np.ndarray, dx: int, dy: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where ``a`` moved ``dx`` right and ``dy`` down lies on ``b``: the two parts."""
+    h, w = a.shape
+    return (a[max(0, -dy):h - max(0, dy), max(0, -dx):w - max(0, dx)],
+            b[max(0, dy):h - max(0, -dy), max(0, dx):w - max(0, -dx)])
+
+
+def _correlation(a: np.ndarray, b: np.ndarray) -> float:
+    a, b = a - a.mean(), b - b.mean()
+    den = math.sqrt(float((a * a).sum() * (b * b).sum()))
+    return float((a * b).sum() / den) if den > 0 else 0.0
+
+
+def _residual_shift(a: np.ndarray, b: np.ndarray) -> float:
+    """Pixels ``b`` lies further right than ``a`` (under one): least squares on the
+    brightness gradients (one Lucas–Kanade step, across only)."""
+    g = np.gradient(0.5 * (a + b), axis=1)
+    den = float((g * g).sum())
+    return float(-(g * (b - a)).sum() / den) if den > 0 else 0.0
+
+
+class WithParallax(ObstacleModel):
+    """``model``'s distances, stamped with the centre window's sweep (``sweep``, rad/s; None
+    when unknown). The controller turns it into a distance with its own motion."""
+
+    def __init__(self, model: ObstacleModel, config: ParallaxConfig = ParallaxConfig()):
+        self.model, self.parallax = model, Parallax(config)
+        self.name, self.threaded, self.exact = model.name, model.threaded, model.exact
+
+    def __call__(self, frame: Frame) -> WindowDistances:
+        d = self.model(frame)
+        return replace(d, sweep=self.parallax.update(frame.t, frame.image))
+
+
+def parallax_distance(sweep: float | None, left_m_s: float, turn_rad_s: float,
+                      min_speed_m_s: float = 0.1, min_rate: float = 0.1) -> float:
+    """Metres to what sweeps across the centre window: sideways speed (m/s, left positive)
+    over the sweep left after the turn (rad/s, counter-clockwise positive) is taken out; inf
+    when unknown, too slow a slide, or a sweep the wrong way (something moving of its own)."""
+    if sweep is None or abs(left_m_s) < min_speed_m_s:
+        return math.inf
+    rate = (sweep - turn_rad_s) * math.copysign(1.0, left_m_s)
+    if rate < min_rate:
+        return math.inf
+    return abs(left_m_s) / rate
