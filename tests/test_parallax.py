@@ -56,9 +56,11 @@ def test_a_plain_wall_frames_too_far_apart_and_a_torn_frame_give_no_sweep():
 
 def test_distance_is_the_sideways_speed_over_the_sweep_less_the_turn():
     # Sliding left at 0.3 m/s past a face 0.25 m ahead: it sweeps right at 1.2 rad/s; turning
-    # left at 0.5 rad/s adds 0.5 rad/s to the sweep, which is taken out.
+    # left at 0.2 rad/s adds 0.2 rad/s to the sweep, which is taken out. Turning faster, the
+    # turn is not known well enough to take out: no distance.
     assert parallax_distance(1.2, 0.3, 0.0) == pytest.approx(0.25)
-    assert parallax_distance(1.7, 0.3, 0.5) == pytest.approx(0.25)
+    assert parallax_distance(1.4, 0.3, 0.2) == pytest.approx(0.25)
+    assert parallax_distance(1.7, 0.3, 0.5) == math.inf
     assert parallax_distance(-1.2, -0.3, 0.0) == pytest.approx(0.25)  # sliding right
     assert parallax_distance(1.2, 0.05, 0.0) == math.inf  # hovering: no distance in it
     assert parallax_distance(-1.2, 0.3, 0.0) == math.inf  # the wrong way: it moves itself
@@ -90,11 +92,14 @@ def test_a_face_swept_across_while_sliding_is_brought_near():
     # the parallax distance.
     out = _slide(ClosingMemory(), lambda k: 0.3 / 0.25)
     assert all(c == pytest.approx(0.25, abs=0.02) for c in out[3:])
-    # Turning left at 0.5 rad/s as it slides: the picture sweeps 0.5 rad/s faster, and the
+    # Turning left at 0.2 rad/s as it slides: the picture sweeps 0.2 rad/s faster, and the
     # turn, taken from the poses between the frames' times, is taken out again.
-    out = _slide(ClosingMemory(), lambda k: 0.3 / 0.25 + 0.5, turn=0.5)
+    out = _slide(ClosingMemory(), lambda k: 0.3 / 0.25 + 0.2, turn=0.2)
     assert all(c == pytest.approx(0.25, abs=0.02) for c in out[3:])
-    assert all(c == pytest.approx(1.2) for c in _slide(ClosingMemory(), lambda k: 0.5, turn=0.5))
+    assert all(c == pytest.approx(1.2) for c in _slide(ClosingMemory(), lambda k: 0.2, turn=0.2))
+    # Turning at 0.5 rad/s: nothing is made of the sweep.
+    out = _slide(ClosingMemory(), lambda k: 0.3 / 0.25 + 0.5, turn=0.5)
+    assert all(c == pytest.approx(1.2) for c in out)
     # A wall 2 m off sweeps slowly: the reading stands. So does a person in the window (who
     # walks on their own), and a far reading (the witness only checks what NSIDORA sees near).
     assert all(c == pytest.approx(1.2) for c in _slide(ClosingMemory(), lambda k: 0.3 / 2.0))

@@ -110,11 +110,15 @@ class WithParallax(ObstacleModel):
 
 
 def parallax_distance(sweep: float | None, left_m_s: float, turn_rad_s: float,
-                      min_speed_m_s: float = 0.1, min_rate: float = 0.1) -> float:
+                      min_speed_m_s: float = 0.1, min_rate: float = 0.1,
+                      max_turn_rad_s: float = 0.25) -> float:
     """Metres to what sweeps across the centre window: sideways speed (m/s, left positive)
     over the sweep left after the turn (rad/s, counter-clockwise positive) is taken out; inf
-    when unknown, too slow a slide, or a sweep the wrong way (something moving of its own)."""
-    if sweep is None or abs(left_m_s) < min_speed_m_s:
+    when unknown, too slow a slide, a sweep the wrong way (something moving of its own), or
+    too fast a turn: the turn comes from poses stamped when they arrive, not when the frame
+    was taken, and at 45°/s the part of it left in (a quarter of a radian a second) read a
+    wall 1.4 m off at 0.48 m (`eval missions --no-walkers` seed 1 mission 6)."""
+    if sweep is None or abs(left_m_s) < min_speed_m_s or abs(turn_rad_s) > max_turn_rad_s:
         return math.inf
     rate = (sweep - turn_rad_s) * math.copysign(1.0, left_m_s)
     if rate < min_rate:
