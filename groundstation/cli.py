@@ -610,8 +610,8 @@ def cmd_eval_missions(args) -> int:
     people = f" + {args.detector}" if fused else ""
     nobody = ", nobody walking" if args.no_walkers else ""
     if args.only and max(args.only) > args.n:
-        raise UsageError(f"--only {max(args.only)}: there are only {args.n} missions "
-                                 f"(--n); give numbers from 1 to {args.n}")
+        raise UsageError(f"--only {max(args.only)}: there are only {args.n} missions (--n); "
+                         f"give numbers from 1 to {args.n}")
     which = f"missions {', '.join(map(str, sorted(set(args.only))))} of {args.n}" \
         if args.only else f"{args.n} missions"
     print(f"{which} on {', '.join(Path(p).stem for p in args.maps)} (seed "

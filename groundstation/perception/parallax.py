@@ -31,8 +31,8 @@ from . import ObstacleModel
 class ParallaxConfig:
     scale: float = 0.5  # the picture is matched at this scale
     hfov_deg: float = 90.0  # the camera's
-    min_match: float = 0.5  # the two bands' correlation, one moved onto the other, below this: no sweep
-    min_contrast: float = 2.0  # the band's standard deviation below this (levels): nothing to match
+    min_match: float = 0.5  # the bands' correlation, one moved onto the other, below this: none
+    min_contrast: float = 2.0  # a band's standard deviation below this (levels): nothing to match
     max_shift: float = 0.3  # shifted more than this fraction of the band's width: no sweep
     max_dt_s: float = 0.2  # frames further apart than this are not compared
 
@@ -65,13 +65,15 @@ class Parallax:
         # The peak's height says little in a band this small (two unrelated pictures reach
         # 0.4 one time in a hundred): the match itself is checked, and its sub-pixel part
         # (phaseCorrelate's is off by a quarter pixel in noise) refined on the gradients.
-        if abs(dx) > self.cfg.max_shift * cur.shape[1] or abs(dy) > self.cfg.max_shift * cur.shape[0]:
+        h, w = cur.shape
+        if abs(dx) > self.cfg.max_shift * w or abs(dy) > self.cfg.max_shift * h:
             return None
         a, b = _overlap(prev[1], cur, round(dx), round(dy))
         if _correlation(a, b) < self.cfg.min_match:
             return None
         dx = round(dx) + _residual_shift(a, b)
-        focal = (image.shape[1] * self.cfg.scale / 2) / math.tan(math.radians(self.cfg.hfov_deg) / 2)
+        half_fov = math.radians(self.cfg.hfov_deg) / 2
+        focal = image.shape[1] * self.cfg.scale / 2 / math.tan(half_fov)  # pixels of the band
         return float(dx / focal / (t - prev[0]))
 
 
