@@ -36,8 +36,7 @@ def _positive_int(text: str) -> int:
 
 def _mission_numbers(text: str) -> list[int]:
     """``--only 42,58``: mission numbers, 1 or more, comma-separated."""
-    return [_positive_int(part) for part in text.split(",") if part.strip()] or \
-        [_positive_int(text)]
+    return [_positive_int(part) for part in text.split(",")]
 
 
 def _port(text: str) -> int:

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from itertools import pairwise
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -133,7 +134,7 @@ class ClosingMemory:
         poses = self._poses
         if not poses or t < poses[0].t:
             return None
-        for a, b in zip(poses, list(poses)[1:]):
+        for a, b in pairwise(poses):
             if a.t <= t <= b.t:
                 w = 0.0 if b.t == a.t else (t - a.t) / (b.t - a.t)
                 yaw = a.yaw + w * math.degrees(wrap(math.radians(b.yaw - a.yaw)))

@@ -6,6 +6,7 @@ from __future__ import annotations
 import abc
 import asyncio
 import concurrent.futures
+from dataclasses import replace
 
 from ..channels import Latest
 from ..errors import PerceptionError
@@ -23,6 +24,20 @@ class ObstacleModel(abc.ABC):
     @abc.abstractmethod
     def __call__(self, frame: Frame) -> WindowDistances:
         """The three window distances seen in ``frame``, stamped with its capture time."""
+
+
+class WithCue(ObstacleModel):
+    """``model``'s distances, with one more field (``field``) stamped from the same frame by
+    ``cue.update(t, image)``: a motion cue measured beside the network (looming.py,
+    parallax.py), which the controller turns into a distance with its own motion."""
+    field = ""
+
+    def __init__(self, model: ObstacleModel, cue):
+        self.model, self.cue = model, cue
+        self.name, self.threaded, self.exact = model.name, model.threaded, model.exact
+
+    def __call__(self, frame: Frame) -> WindowDistances:
+        return replace(self.model(frame), **{self.field: self.cue.update(frame.t, frame.image)})
 
 
 class OracleDistances(ObstacleModel):

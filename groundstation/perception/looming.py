@@ -23,13 +23,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from ..types import Frame, WindowDistances
-from . import ObstacleModel
+from . import ObstacleModel, WithCue
 
 
 @dataclass(frozen=True)
@@ -108,17 +107,13 @@ class Looming:
         return float(sol[2] / dt)
 
 
-class WithLooming(ObstacleModel):
+class WithLooming(WithCue):
     """``model``'s distances, stamped with the centre window's growth rate (``expansion``,
-    1/s; None when unknown). The controller turns it into a distance with its own speed."""
+    1/s; None when unknown)."""
+    field = "expansion"
 
     def __init__(self, model: ObstacleModel, config: LoomingConfig = LoomingConfig()):
-        self.model, self.looming = model, Looming(config)
-        self.name, self.threaded, self.exact = model.name, model.threaded, model.exact
-
-    def __call__(self, frame: Frame) -> WindowDistances:
-        d = self.model(frame)
-        return replace(d, expansion=self.looming.update(frame.t, frame.image))
+        super().__init__(model, Looming(config))
 
 
 def looming_distance(expansion: float | None, forward_m_s: float,

@@ -18,13 +18,12 @@ own sideways speed and turn rate at the frames' times, makes a distance of it
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from ..types import Frame, WindowDistances
-from . import ObstacleModel
+from . import ObstacleModel, WithCue
 
 
 @dataclass(frozen=True)
@@ -98,17 +97,13 @@ def _residual_shift(a: np.ndarray, b: np.ndarray) -> float:
     return float(-(g * (b - a)).sum() / den) if den > 0 else 0.0
 
 
-class WithParallax(ObstacleModel):
+class WithParallax(WithCue):
     """``model``'s distances, stamped with the centre window's sweep (``sweep``, rad/s; None
-    when unknown). The controller turns it into a distance with its own motion."""
+    when unknown)."""
+    field = "sweep"
 
     def __init__(self, model: ObstacleModel, config: ParallaxConfig = ParallaxConfig()):
-        self.model, self.parallax = model, Parallax(config)
-        self.name, self.threaded, self.exact = model.name, model.threaded, model.exact
-
-    def __call__(self, frame: Frame) -> WindowDistances:
-        d = self.model(frame)
-        return replace(d, sweep=self.parallax.update(frame.t, frame.image))
+        super().__init__(model, Parallax(config))
 
 
 def parallax_distance(sweep: float | None, left_m_s: float, turn_rad_s: float,
