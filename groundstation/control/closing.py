@@ -19,8 +19,9 @@ along the window (within the drift of the estimate) may be a wall the drone flie
 which stays as far away however far it flies. The side windows are left alone for the same
 reason (they look at the corridor's side walls). The memory holds for one line of flight: it
 is forgotten when the drone has moved aside or turned, and when the drone has not closed in
-for ``forget_s`` while reading further away (it moved, or the memory was wrong and the drone
-tries again, slowly). While a person is seen in the window, and for ``person_s`` after,
+for ``forget_s`` while reading further away (it moved, or the memory was wrong: the drone
+tries again at the pace the new readings allow, which for a face misread far is not slow;
+seed 1 mission 82, docs/NOTES.md). While a person is seen in the window, and for ``person_s`` after,
 nothing is recorded: a person walking ahead in a corridor does stay ahead, and remembered
 they would stop the drone behind them (the ninth session's attempt timed out behind
 walkers). What was recorded before is still applied: the detector also fires on a box face
