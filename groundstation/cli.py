@@ -132,6 +132,9 @@ LOOMING_HELP = ("also measure the distance ahead by how fast it grows in the pic
                 "no safer; docs/flight.md)")
 PARALLAX_HELP = ("also measure the distance ahead by how fast it sweeps across the picture as "
                  "the drone slides sideways (experimental, off by default; docs/flight.md)")
+SIDE_PARALLAX_HELP = ("also measure the side windows' distances by how fast they sweep "
+                      "across the picture as the drone slides (experimental, off by default; "
+                      "docs/flight.md)")
 NO_RELOCALISE_HELP = ("fly on the Flow deck's position estimate as it is (by default it is "
                       "corrected across each corridor from where the side windows see its "
                       "walls; docs/flight.md)")
@@ -268,7 +271,8 @@ def _flight_config(args, **more):
     """The FlightConfig of ``fly``'s and ``eval missions``' --no-* options (and ``more``)."""
     from .control.flight import FlightConfig
     return FlightConfig(closing=not args.no_closing, relocalise=not args.no_relocalise,
-                        looming=args.looming, parallax=args.parallax, **more)
+                        looming=args.looming, parallax=args.parallax,
+                        side_parallax=args.side_parallax, **more)
 
 
 def _fly_dry_run(args, m, route, goal, model) -> int:
@@ -872,6 +876,7 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--no-closing", action="store_true", help=NO_CLOSING_HELP)
     fly.add_argument("--looming", action="store_true", help=LOOMING_HELP)
     fly.add_argument("--parallax", action="store_true", help=PARALLAX_HELP)
+    fly.add_argument("--side-parallax", action="store_true", help=SIDE_PARALLAX_HELP)
     fly.add_argument("--no-relocalise", action="store_true", help=NO_RELOCALISE_HELP)
     fly.add_argument("--seed", type=int, default=0,
                      help="dry runs: textures, lights, people, sensor noise (default 0)")
@@ -1177,6 +1182,7 @@ def build_parser() -> argparse.ArgumentParser:
     emissions.add_argument("--no-closing", action="store_true", help=NO_CLOSING_HELP)
     emissions.add_argument("--looming", action="store_true", help=LOOMING_HELP)
     emissions.add_argument("--parallax", action="store_true", help=PARALLAX_HELP)
+    emissions.add_argument("--side-parallax", action="store_true", help=SIDE_PARALLAX_HELP)
     emissions.add_argument("--no-relocalise", action="store_true", help=NO_RELOCALISE_HELP)
     emissions.add_argument("--no-walkers", action="store_true",
                            help="the same missions with nobody walking (neither the extra "

@@ -39,7 +39,7 @@ from .errors import ConnectError, GroundstationError, NotAtGoalError, Perception
 from .maps import CorridorMap
 from .perception import ObstacleModel, run_obstacle_perception
 from .perception.looming import WithLooming
-from .perception.parallax import WithParallax
+from .perception.parallax import WithParallax, WithSideParallax
 from .planner import Route
 from .types import Pose, WindowDistances
 
@@ -128,6 +128,8 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
         model = WithLooming(model)
     if config.parallax and not getattr(model, "exact", False):
         model = WithParallax(model)
+    if config.side_parallax and not getattr(model, "exact", False):
+        model = WithSideParallax(model)
 
     async def body(distances, tasks, sup, t_takeoff):
         return await _follow(drone, camera, distances, tasks, m, route, config, zones, sup,

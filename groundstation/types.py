@@ -108,6 +108,8 @@ class WindowDistances:
     # rad/s: how fast the centre window's content moves right in the picture
     # (perception/parallax.py); None when not measured.
     sweep: float | None = None
+    # (left, right): the same for the side windows (perception/parallax.py, SideSweeps).
+    side_sweeps: tuple[float | None, float | None] | None = None
 
     def as_tuple(self) -> tuple[float, float, float]:
         return self.left, self.centre, self.right

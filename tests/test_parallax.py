@@ -133,3 +133,63 @@ def test_the_wrapper_stamps_each_reading_with_the_sweep_and_the_flag_turns_it_on
     for argv, on in ((["eval", "missions"], False), (["eval", "missions", "--parallax"], True),
                      (["fly", "--to", "room235", "--dry-run", "--parallax"], True)):
         assert _flight_config(build_parser().parse_args(argv)).parallax == on
+
+
+def test_off_the_axis_the_sweep_is_taken_at_the_window_bearing():
+    from groundstation.perception.parallax import SIDE_BEARING
+    b = -SIDE_BEARING  # the right window's middle
+    # Sliding right at 0.3 m/s, a box corner 0.3 m off along the right window's middle moves
+    # left across the picture at 0.3 cos b / 0.3 rad/s; a pixel there spans cos² b as much.
+    sweep = -(0.3 * math.cos(b) / 0.3) / math.cos(b) ** 2
+    assert parallax_distance(sweep, -0.3, 0.0, bearing_rad=b) == pytest.approx(0.3)
+    # Moving forward and right along that bearing, it stays where it is: no distance in it.
+    assert parallax_distance(0.0, -0.3, 0.0, forward_m_s=0.6, bearing_rad=b) == math.inf
+
+
+def test_a_box_beside_the_slide_is_brought_near_in_its_side_window():
+    from groundstation.control.closing import ClosingMemory
+    from groundstation.perception.parallax import SIDE_BEARING
+    b = -SIDE_BEARING
+    near = -(0.3 * math.cos(b) / 0.3) / math.cos(b) ** 2  # a face 0.3 m off, sliding right
+    far = near * 0.3 / 2.0  # the same 2 m off
+
+    def slide(right_sweep, v=-0.3, people=(False, False, False)):
+        mem, out = ClosingMemory(), []
+        for k in range(10):
+            t = k / 15
+            d = replace(WindowDistances(t, 3.0, 3.0, 1.5, "test", people),
+                        side_sweeps=(None, right_sweep))
+            for j in range(4):
+                tt = t + j / 60
+                r = mem(d, Pose(tt, 2.0, v * tt, 1.0, 0.0, 0.0, v, 0))
+            out.append(r)
+        return out
+
+    out = slide(near)
+    assert all(r.right == pytest.approx(0.3, abs=0.02) for r in out[3:])
+    assert all(r.left == 3.0 and r.centre == 3.0 for r in out)
+    assert all(r.right == 1.5 for r in slide(far))  # far: NSIDORA's reading stands
+    assert all(r.right == 1.5 for r in slide(near, people=(False, False, True)))
+    assert all(r.right == 1.5 for r in slide(near * 0.05 / 0.3, v=-0.05))  # hovering
+
+
+def test_the_side_wrapper_stamps_both_side_windows_sweeps_and_the_flag_turns_it_on():
+    from groundstation.cli import build_parser, _flight_config
+    from groundstation.perception import ObstacleModel
+    from groundstation.perception.parallax import WithSideParallax
+    from groundstation.types import Frame
+
+    class Fixed(ObstacleModel):
+        name = "fixed"
+
+        def __call__(self, frame):
+            return WindowDistances(frame.t, 3.0, 0.8, 3.0, self.name)
+
+    model, scene = WithSideParallax(Fixed()), _scene(6)
+    out = [model(Frame(k / 15, _view(scene, -3.0 * k), k, "test")) for k in range(4)]
+    assert out[0].side_sweeps == (None, None) and out[-1].as_tuple() == (3.0, 0.8, 3.0)
+    assert out[-1].side_sweeps == pytest.approx((-3.0 / FOCAL * 15,) * 2, abs=0.06)
+    for argv, on in ((["eval", "missions"], False),
+                     (["eval", "missions", "--side-parallax"], True),
+                     (["fly", "--to", "room235", "--dry-run", "--side-parallax"], True)):
+        assert _flight_config(build_parser().parse_args(argv)).side_parallax == on

@@ -41,7 +41,10 @@ With ``--parallax`` (experimental, off by default), a third: how fast the window
 across the picture while the drone slides sideways (``perception/parallax.py``), made a
 distance with the sideways speed and turn between the two frames' times (from the poses of
 the ticks around them), kept like a time-to-contact one. It is for the slides of avoidance
-across a box's face, where time to contact measures nothing.
+across a box's face, where time to contact measures nothing. With ``--side-parallax``
+(experimental, off by default) the side windows' sweeps are made distances the same way, at
+their middle's bearing, and bring the side readings nearer: the flip to the other side
+slides toward what the side window misreads (seed 1 mission 18).
 """
 from __future__ import annotations
 
@@ -54,7 +57,7 @@ import numpy as np
 
 from ..maps import CorridorMap
 from ..perception.looming import looming_distance
-from ..perception.parallax import parallax_distance
+from ..perception.parallax import SIDE_BEARING, parallax_distance
 from ..types import Pose, WindowDistances
 from .relocalise import CentreWindow
 from .route import wrap
@@ -67,6 +70,9 @@ class ClosingConfig:
     parallax_m: float = 0.5  # a sideways-parallax distance nearer than this is one too ...
     parallax_of: int = 3  # ... the median of the last few (within ``parallax_s``)
     parallax_s: float = 0.4
+    # The side windows' parallax is taken up to this turn rate (the centre's only to 0.25
+    # rad/s): the flip turns toward the new side as it slides, at 0.25–0.35 rad/s.
+    side_turn_rad_s: float = 0.5
     creep_m_s: tuple[float, float] = (0.1, 0.25)  # ... measured at these forward speeds
     mapped_m: float = 0.4  # a reading within this of the map's walls is left to the map
     aside_m: float = 0.3  # moved this far across the line of flight: forget
@@ -99,6 +105,8 @@ class ClosingMemory:
         self.looming = math.inf  # m: the last frame's time to contact × forward speed
         self.parallax = math.inf  # m: the sideways speed over the sweep (median of the last few)
         self._sweeps: deque[tuple[float, float]] = deque(maxlen=config.parallax_of)
+        self._side_sweeps = (deque(maxlen=config.parallax_of), deque(maxlen=config.parallax_of))
+        self.beside = (math.inf, math.inf)  # m: the side windows' parallax (left, right)
         self._poses: deque[Pose] = deque(maxlen=64)  # the last ticks' poses (motion between frames)
         self._frame_t: float | None = None
         self._restart(None)
@@ -142,19 +150,48 @@ class ClosingMemory:
                 return replace(a, t=t, x=a.x + w * (b.x - a.x), y=a.y + w * (b.y - a.y), yaw=yaw)
         return poses[-1]
 
-    def _sideways(self, d: WindowDistances) -> float:
-        """Metres to what sweeps across the centre window as the drone slides, from the drone's
-        own motion between this frame and the last (``perception/parallax.py``); inf if none."""
+    def _motion(self, d: WindowDistances) -> tuple[float, float, float] | None:
+        """The drone's sideways and forward speed (m/s, left positive) and turn rate (rad/s)
+        between the last frame and this one, from the ticks' poses; None if unknown."""
         t0, self._frame_t = self._frame_t, d.t
-        if d.sweep is None or t0 is None or d.t <= t0:
-            return math.inf
+        if t0 is None or d.t <= t0:
+            return None
         a, b = self._pose_at(t0), self._pose_at(d.t)
         if a is None or b is None:
-            return math.inf
+            return None
         dt, yaw = d.t - t0, math.radians(0.5 * (a.yaw + b.yaw))
         left = (-(b.x - a.x) * math.sin(yaw) + (b.y - a.y) * math.cos(yaw)) / dt
-        turn = wrap(math.radians(b.yaw - a.yaw)) / dt
-        return parallax_distance(d.sweep, left, turn)
+        forward = ((b.x - a.x) * math.cos(yaw) + (b.y - a.y) * math.sin(yaw)) / dt
+        return left, forward, wrap(math.radians(b.yaw - a.yaw)) / dt
+
+    def _sideways(self, d: WindowDistances, motion) -> float:
+        """Metres to what sweeps across the centre window as the drone slides, from the drone's
+        own motion between this frame and the last (``perception/parallax.py``); inf if none."""
+        if d.sweep is None or motion is None:
+            return math.inf
+        return parallax_distance(d.sweep, motion[0], motion[2])
+
+    def _beside(self, d: WindowDistances, motion, t: float) -> tuple[float, float]:
+        """The side windows' parallax distances (left, right): the median of the last few
+        within ``parallax_s``, nearer than ``parallax_m``; inf otherwise."""
+        cfg, out = self.cfg, []
+        for k, (sign, window) in enumerate(((1.0, self._side_sweeps[0]),
+                                            (-1.0, self._side_sweeps[1]))):
+            while window and window[0][0] < t - cfg.parallax_s:
+                window.popleft()
+            sweep = d.side_sweeps[k] if d.side_sweeps else None
+            # Only in a slide: flying straight on, the side windows' walls expand rather
+            # than sweep, and what is straight ahead of the motion does not move at all.
+            if motion is not None and sweep is not None and not d.people[2 * k] and \
+                    abs(motion[0]) >= 0.1:
+                r = parallax_distance(sweep, motion[0], motion[2], forward_m_s=motion[1],
+                                      bearing_rad=sign * SIDE_BEARING,
+                                      max_turn_rad_s=cfg.side_turn_rad_s)
+                if math.isfinite(r):
+                    window.append((t, r))
+            med = float(np.median([r for _, r in window])) if len(window) >= 2 else math.inf
+            out.append(med if med < cfg.parallax_m else math.inf)
+        return out[0], out[1]
 
     def mapped(self, pose: Pose) -> float:
         """Metres to the map's nearest wall in the centre window from ``pose``."""
@@ -185,7 +222,9 @@ class ClosingMemory:
         # Sliding sideways, how fast the window sweeps across the picture says how far it is
         # (parallax.py): the same witness for the slides past a box's face. The same limits:
         # near, with nobody in the window; a median of the last few against a stray match.
-        side = self._sideways(d)
+        motion = self._motion(d)
+        side = self._sideways(d, motion)
+        self.beside = self._beside(d, motion, d.t)
         while self._sweeps and self._sweeps[0][0] < d.t - cfg.parallax_s:
             self._sweeps.popleft()
         if math.isfinite(side) and not d.people[1]:
@@ -230,5 +269,6 @@ class ClosingMemory:
         if d.t != self._seen_t:  # a new frame's reading (ticks outnumber frames)
             self._seen_t = d.t
             self._read(d, pose)
-        return replace(d, centre=min(d.centre, self.looming, self.parallax,
-                                     max(0.0, self.ahead - self.flown)))
+        return replace(d, left=min(d.left, self.beside[0]), right=min(d.right, self.beside[1]),
+                       centre=min(d.centre, self.looming, self.parallax,
+                                  max(0.0, self.ahead - self.flown)))

@@ -59,6 +59,7 @@ class FlightConfig:
     person_memory_s: float = 3.0  # a person seen near stands there this long after (person_memory.py)
     looming: bool = False  # time to contact in the closing memory (closing.py; experimental)
     parallax: bool = False  # sideways parallax in the closing memory (closing.py; experimental)
+    side_parallax: bool = False  # ... and on the side windows (closing.py; experimental)
 
 
 @dataclass(frozen=True, slots=True)

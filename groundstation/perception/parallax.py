@@ -13,12 +13,14 @@ third of the rows: the band at the camera's height that NSIDORA's labels are tak
 floor below sweeps faster, being nearer). Frames where the match is weak (a plain wall, a torn
 frame) or the shift too large to be one surface give none. The controller, which knows its
 own sideways speed and turn rate at the frames' times, makes a distance of it
-(``parallax_distance``; ``control/closing.py``).
+(``parallax_distance``; ``control/closing.py``). ``SideSweeps`` measures the side windows'
+bands the same way (``--side-parallax``): off the axis, at bearing b, a point r away sweeps
+at (left speed cos b − forward speed sin b) / r.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -34,6 +36,7 @@ class ParallaxConfig:
     min_contrast: float = 2.0  # a band's standard deviation below this (levels): nothing to match
     max_shift: float = 0.3  # shifted more than this fraction of the band's width: no sweep
     max_dt_s: float = 0.2  # frames further apart than this are not compared
+    columns: tuple[float, float] = (0.25, 0.75)  # the window's columns, fractions of the width
 
 
 class Parallax:
@@ -50,7 +53,8 @@ class Parallax:
         g = cv2.resize(g, None, fx=self.cfg.scale, fy=self.cfg.scale, interpolation=cv2.INTER_AREA)
         h, w = g.shape
         rows = h // 3 & ~1  # (an odd count biases phaseCorrelate's sub-pixel peak by half a pixel)
-        return g[h // 3:h // 3 + rows, w // 4:3 * w // 4].astype(np.float32)
+        c0, c1 = (round(f * w) for f in self.cfg.columns)
+        return g[h // 3:h // 3 + rows, c0:c1].astype(np.float32)
 
     def update(self, t: float, image: np.ndarray) -> float | None:
         cur = self._band(image)
@@ -106,18 +110,47 @@ class WithParallax(WithCue):
         super().__init__(model, Parallax(config))
 
 
+class SideSweeps:
+    """The sweeps of the left and right windows (their halves of the picture), as
+    :class:`Parallax` measures the centre's: ``update`` returns (left, right), rad/s of the
+    picture's pixels over the focal length (None where unknown)."""
+
+    def __init__(self, config: ParallaxConfig = ParallaxConfig()):
+        self._sides = (Parallax(replace(config, columns=(0.0, 0.5))),
+                       Parallax(replace(config, columns=(0.5, 1.0))))
+
+    def update(self, t: float, image: np.ndarray) -> tuple[float | None, float | None]:
+        left, right = (side.update(t, image) for side in self._sides)
+        return left, right
+
+
+class WithSideParallax(WithCue):
+    """``model``'s distances, stamped with the side windows' sweeps (``side_sweeps``)."""
+    field = "side_sweeps"
+
+    def __init__(self, model: ObstacleModel, config: ParallaxConfig = ParallaxConfig()):
+        super().__init__(model, SideSweeps(config))
+
+
+SIDE_BEARING = math.atan(0.5)  # rad: the middle of a side window (a quarter of the width in)
+
+
 def parallax_distance(sweep: float | None, left_m_s: float, turn_rad_s: float,
                       min_speed_m_s: float = 0.1, min_rate: float = 0.1,
-                      max_turn_rad_s: float = 0.25) -> float:
+                      max_turn_rad_s: float = 0.25, forward_m_s: float = 0.0,
+                      bearing_rad: float = 0.0) -> float:
     """Metres to what sweeps across the centre window: sideways speed (m/s, left positive)
     over the sweep left after the turn (rad/s, counter-clockwise positive) is taken out; inf
     when unknown, too slow a slide, a sweep the wrong way (something moving of its own), or
     too fast a turn: the turn comes from poses stamped when they arrive, not when the frame
     was taken, and at 45°/s the part of it left in (a quarter of a radian a second) read a
     wall 1.4 m off at 0.48 m (`eval missions --no-walkers` seed 1 mission 6)."""
-    if sweep is None or abs(left_m_s) < min_speed_m_s or abs(turn_rad_s) > max_turn_rad_s:
+    # Off the axis, at bearing b (left positive), a point r away moves across the view at
+    # (left cos b - forward sin b) / r, and a pixel there spans cos² b of the axis's angle.
+    across = left_m_s * math.cos(bearing_rad) - forward_m_s * math.sin(bearing_rad)
+    if sweep is None or abs(across) < min_speed_m_s or abs(turn_rad_s) > max_turn_rad_s:
         return math.inf
-    rate = (sweep - turn_rad_s) * math.copysign(1.0, left_m_s)
+    rate = (sweep * math.cos(bearing_rad) ** 2 - turn_rad_s) * math.copysign(1.0, across)
     if rate < min_rate:
         return math.inf
-    return abs(left_m_s) / rate
+    return abs(across) / rate
