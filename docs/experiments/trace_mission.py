@@ -52,7 +52,8 @@ def main() -> None:
             ahead = cl.ahead - cl.flown if cl else float("inf")
             rows.append((now, f"{now:6.2f} true ({b.x:6.2f},{b.y:6.2f}) est ({pose.x:6.2f},"
                          f"{pose.y:6.2f},{pose.yaw:6.1f}) read L{d.left:4.2f} C{d.centre:4.2f} "
-                         f"R{d.right:4.2f} truth L{tl:4.2f} C{tc:4.2f} R{tr:4.2f} ahead {ahead:5.2f} "
+                         f"R{d.right:4.2f} truth L{tl:4.2f} C{tc:4.2f} R{tr:4.2f} "
+                         f"ahead {ahead:5.2f} "
                          f"{cmd.decision.zone:8s} side {self.arbiter.side:+.0f} vx {cmd.vx:+.2f} "
                          f"vy {cmd.vy:+.2f} yr {cmd.yaw_rate:+5.1f} ppl {int(any(d.people))} "
                          f"off {self.offset:+.2f} cross {cmd.progress.cross:+.2f} "
