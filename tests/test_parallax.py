@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from groundstation.perception.parallax import Parallax, parallax_distance
-from groundstation.types import Pose, WindowDistances
+from groundstation.cli import _flight_config, build_parser
+from groundstation.perception import ObstacleModel
+from groundstation.types import Frame, Pose, WindowDistances
 
 W, H, FOCAL = 256, 160, 128.0  # the FPV camera: 90° across 256 columns
 
@@ -113,26 +115,31 @@ def test_a_face_swept_across_while_sliding_is_brought_near():
     assert all(c == pytest.approx(1.2) for c in people)
 
 
+class _Fixed(ObstacleModel):
+    """The network's part: the same three distances on every frame."""
+    name = "fixed"
+
+    def __call__(self, frame):
+        return WindowDistances(frame.t, 3.0, 0.8, 3.0, self.name)
+
+
+def _flag_turns_on(field):
+    """``--field`` (dashes) is off by default and turns FlightConfig.field on, in
+    ``eval missions`` and ``fly``."""
+    flag = "--" + field.replace("_", "-")
+    for argv, on in ((["eval", "missions"], False), (["eval", "missions", flag], True),
+                     (["fly", "--to", "room235", "--dry-run", flag], True)):
+        assert getattr(_flight_config(build_parser().parse_args(argv)), field) == on
+
 def test_the_wrapper_stamps_each_reading_with_the_sweep_and_the_flag_turns_it_on():
-    from groundstation.cli import build_parser, _flight_config
-    from groundstation.perception import ObstacleModel
     from groundstation.perception.parallax import WithParallax
-    from groundstation.types import Frame
 
-    class Fixed(ObstacleModel):
-        name = "fixed"
-
-        def __call__(self, frame):
-            return WindowDistances(frame.t, 3.0, 0.8, 3.0, self.name)
-
-    model, scene = WithParallax(Fixed()), _scene(5)
+    model, scene = WithParallax(_Fixed()), _scene(5)
     out = [model(Frame(k / 15, _view(scene, 4.0 * k), k, "test")) for k in range(4)]
     assert model.name == "fixed" and model.threaded and not model.exact
     assert all(d.as_tuple() == (3.0, 0.8, 3.0) for d in out)
     assert out[0].sweep is None and out[-1].sweep == pytest.approx(4.0 / FOCAL * 15, abs=0.06)
-    for argv, on in ((["eval", "missions"], False), (["eval", "missions", "--parallax"], True),
-                     (["fly", "--to", "room235", "--dry-run", "--parallax"], True)):
-        assert _flight_config(build_parser().parse_args(argv)).parallax == on
+    _flag_turns_on("parallax")
 
 
 def test_off_the_axis_the_sweep_is_taken_at_the_window_bearing():
@@ -174,22 +181,10 @@ def test_a_box_beside_the_slide_is_brought_near_in_its_side_window():
 
 
 def test_the_side_wrapper_stamps_both_side_windows_sweeps_and_the_flag_turns_it_on():
-    from groundstation.cli import build_parser, _flight_config
-    from groundstation.perception import ObstacleModel
     from groundstation.perception.parallax import WithSideParallax
-    from groundstation.types import Frame
 
-    class Fixed(ObstacleModel):
-        name = "fixed"
-
-        def __call__(self, frame):
-            return WindowDistances(frame.t, 3.0, 0.8, 3.0, self.name)
-
-    model, scene = WithSideParallax(Fixed()), _scene(6)
+    model, scene = WithSideParallax(_Fixed()), _scene(6)
     out = [model(Frame(k / 15, _view(scene, -3.0 * k), k, "test")) for k in range(4)]
     assert out[0].side_sweeps == (None, None) and out[-1].as_tuple() == (3.0, 0.8, 3.0)
     assert out[-1].side_sweeps == pytest.approx((-3.0 / FOCAL * 15,) * 2, abs=0.06)
-    for argv, on in ((["eval", "missions"], False),
-                     (["eval", "missions", "--side-parallax"], True),
-                     (["fly", "--to", "room235", "--dry-run", "--side-parallax"], True)):
-        assert _flight_config(build_parser().parse_args(argv)).side_parallax == on
+    _flag_turns_on("side_parallax")
