@@ -172,26 +172,30 @@ class ClosingMemory:
         return parallax_distance(d.sweep, motion[0], motion[2])
 
     def _beside(self, d: WindowDistances, motion, t: float) -> tuple[float, float]:
-        """The side windows' parallax distances (left, right): the median of the last few
-        within ``parallax_s``, nearer than ``parallax_m``; inf otherwise."""
-        cfg, out = self.cfg, []
-        for k, (sign, window) in enumerate(((1.0, self._side_sweeps[0]),
-                                            (-1.0, self._side_sweeps[1]))):
-            while window and window[0][0] < t - cfg.parallax_s:
-                window.popleft()
-            sweep = d.side_sweeps[k] if d.side_sweeps else None
+        """The side windows' parallax distances (left, right), as ``_nearby`` keeps them."""
+        out = []
+        for k, sign in enumerate((1.0, -1.0)):
+            sweep, r = d.side_sweeps[k] if d.side_sweeps else None, math.inf
             # Only in a slide: flying straight on, the side windows' walls expand rather
             # than sweep, and what is straight ahead of the motion does not move at all.
             if motion is not None and sweep is not None and not d.people[2 * k] and \
                     abs(motion[0]) >= 0.1:
                 r = parallax_distance(sweep, motion[0], motion[2], forward_m_s=motion[1],
                                       bearing_rad=sign * SIDE_BEARING,
-                                      max_turn_rad_s=cfg.side_turn_rad_s)
-                if math.isfinite(r):
-                    window.append((t, r))
-            med = float(np.median([r for _, r in window])) if len(window) >= 2 else math.inf
-            out.append(med if med < cfg.parallax_m else math.inf)
+                                      max_turn_rad_s=self.cfg.side_turn_rad_s)
+            out.append(self._nearby(self._side_sweeps[k], t, r))
         return out[0], out[1]
+
+    def _nearby(self, window: deque, t: float, r: float) -> float:
+        """``r`` (a parallax distance, inf for none) added to ``window``; the median of those
+        within ``parallax_s`` (two or more) if nearer than ``parallax_m``, else inf."""
+        cfg = self.cfg
+        while window and window[0][0] < t - cfg.parallax_s:
+            window.popleft()
+        if math.isfinite(r):
+            window.append((t, r))
+        med = float(np.median([x for _, x in window])) if len(window) >= 2 else math.inf
+        return med if med < cfg.parallax_m else math.inf
 
     def mapped(self, pose: Pose) -> float:
         """Metres to the map's nearest wall in the centre window from ``pose``."""
@@ -225,13 +229,8 @@ class ClosingMemory:
         motion = self._motion(d)
         side = self._sideways(d, motion)
         self.beside = self._beside(d, motion, d.t)
-        while self._sweeps and self._sweeps[0][0] < d.t - cfg.parallax_s:
-            self._sweeps.popleft()
-        if math.isfinite(side) and not d.people[1]:
-            self._sweeps.append((d.t, side))
-        par = float(np.median([s for _, s in self._sweeps])) if len(self._sweeps) >= 2 \
-            else math.inf
-        self.parallax = par if par < cfg.parallax_m and med < cfg.near_m else math.inf
+        par = self._nearby(self._sweeps, d.t, math.inf if d.people[1] else side)
+        self.parallax = par if med < cfg.near_m else math.inf
         for witness in (self.looming, self.parallax):
             if witness < math.inf:
                 self._trusted = min(self._trusted, self.flown + witness)

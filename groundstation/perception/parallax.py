@@ -120,8 +120,7 @@ class SideSweeps:
                        Parallax(replace(config, columns=(0.5, 1.0))))
 
     def update(self, t: float, image: np.ndarray) -> tuple[float | None, float | None]:
-        left, right = (side.update(t, image) for side in self._sides)
-        return left, right
+        return self._sides[0].update(t, image), self._sides[1].update(t, image)
 
 
 class WithSideParallax(WithCue):
