@@ -39,6 +39,45 @@ def _mission_numbers(text: str) -> list[int]:
     return [_positive_int(part) for part in text.split(",")]
 
 
+def _config_setting(text: str) -> tuple[str, str, float | int | bool]:
+    """``--set flip_after_s=2`` or ``--set closing.forget_s=2``: a number or yes/no field of
+    the flight's FlightConfig, or of its closing memory's ClosingConfig, for an experiment;
+    as (``""`` or ``"closing"``, field, value). ``with_settings`` applies it."""
+    import dataclasses
+
+    from .control.closing import ClosingConfig
+    from .control.flight import FlightConfig
+    name, sep, value = text.partition("=")
+    group, _, field = name.rpartition(".")
+    config = {"": FlightConfig, "closing": ClosingConfig}.get(group)
+    default = {f.name: f.default for f in dataclasses.fields(config)}.get(field) if config \
+        else None
+    if not sep or not isinstance(default, (bool, int, float)):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: give FIELD=VALUE with FIELD a number or yes/no field of FlightConfig "
+            f"(groundstation/control/flight.py) or closing.FIELD of ClosingConfig (closing.py)")
+    if isinstance(default, bool):
+        if value.lower() not in ("1", "0", "true", "false", "yes", "no"):
+            raise argparse.ArgumentTypeError(f"{text!r}: {field} is yes or no (1 or 0)")
+        return group, field, value.lower() in ("1", "true", "yes")
+    try:
+        return group, field, type(default)(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: {field} is a {'whole ' if type(default) is int else ''}number") from None
+
+
+def with_settings(config, settings):
+    """FlightConfig ``config`` with ``eval missions --set``'s settings (``_config_setting``)."""
+    import dataclasses
+    for group, field, value in settings:
+        if group:  # "closing"
+            field, value = "closing_config", dataclasses.replace(config.closing_config,
+                                                                 **{field: value})
+        config = dataclasses.replace(config, **{field: value})
+    return config
+
+
 def _port(text: str) -> int:
     value = _positive_int(text)
     if value > 65535:
@@ -270,9 +309,10 @@ def _fly_real(args, m, route, goal, model) -> int:
 def _flight_config(args, **more):
     """The FlightConfig of ``fly``'s and ``eval missions``' --no-* options (and ``more``)."""
     from .control.flight import FlightConfig
-    return FlightConfig(closing=not args.no_closing, relocalise=not args.no_relocalise,
-                        looming=args.looming, parallax=args.parallax,
-                        side_parallax=args.side_parallax, **more)
+    config = FlightConfig(closing=not args.no_closing, relocalise=not args.no_relocalise,
+                          looming=args.looming, parallax=args.parallax,
+                          side_parallax=args.side_parallax, **more)
+    return with_settings(config, getattr(args, "set", None) or ())  # eval missions --set
 
 
 def _fly_dry_run(args, m, route, goal, model) -> int:
@@ -620,6 +660,9 @@ def cmd_eval_missions(args) -> int:
     print(f"{which} on {', '.join(Path(p).stem for p in args.maps)} (seed "
           f"{args.seed}{nobody}), perception: {Path(perception).name}{people}, {args.jobs} "
           f"process(es)", flush=True)
+    if args.set:
+        print("set: " + ", ".join(f"{g + '.' if g else ''}{f}={v}" for g, f, v in args.set),
+              flush=True)
     result = evaluate(args.maps, args.n, args.seed, perception, args.jobs, args.out,
                       progress=lambda line: print(line, flush=True), detector=args.detector,
                       config=_flight_config(args), walkers=not args.no_walkers,
@@ -1184,6 +1227,11 @@ def build_parser() -> argparse.ArgumentParser:
     emissions.add_argument("--parallax", action="store_true", help=PARALLAX_HELP)
     emissions.add_argument("--side-parallax", action="store_true", help=SIDE_PARALLAX_HELP)
     emissions.add_argument("--no-relocalise", action="store_true", help=NO_RELOCALISE_HELP)
+    emissions.add_argument("--set", action="append", type=_config_setting, metavar="FIELD=VALUE",
+                           help="for an experiment: a field of the flight's FlightConfig "
+                                "(groundstation/control/flight.py), as flip_after_s=2, or of "
+                                "its closing memory's (closing.py), as closing.forget_s=2; "
+                                "repeat for more")
     emissions.add_argument("--no-walkers", action="store_true",
                            help="the same missions with nobody walking (neither the extra "
                                 "walkers nor the map's own): to compare two versions of the "

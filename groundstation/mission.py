@@ -250,7 +250,8 @@ async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
     loop = asyncio.get_running_loop()
     ctrl = FlightController(route, zones, config,
                             Relocaliser(m, m.cruise_height) if config.relocalise else None,
-                            ClosingMemory(m, m.cruise_height) if closing else None,
+                            ClosingMemory(m, m.cruise_height, config.closing_config)
+                            if closing else None,
                             MapObstacles(m, m.cruise_height))
     tm = drone.telemetry
     period = 1.0 / CONTROL_HZ

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from groundstation import cli
+from groundstation.control.closing import ClosingConfig
 from groundstation.perception import checkpoint
 from groundstation.perception.checkpoint import CheckpointError
 
@@ -95,12 +96,28 @@ def test_camera_check_reports_a_file_and_refuses_a_missing_device(tmp_path, caps
 @pytest.mark.parametrize("argv", [["fly", "--to", "room235", "--dry-run", "--warp-speed"],
                                   ["route", "--to", "room235", "--map"],
                                   ["sim", "serve", "--port", "70000"],
-                                  ["bench", "--seconds", "-3"]])
+                                  ["bench", "--seconds", "-3"],
+                                  ["eval", "missions", "--set", "warp=1"],
+                                  ["eval", "missions", "--set", "relocalise=maybe"],
+                                  ["eval", "missions", "--set", "cruise=fast"],
+                                  ["eval", "missions", "--set", "closing.support=2.5"],
+                                  ["eval", "missions", "--set", "closing_config=1"],
+                                  ["eval", "missions", "--set", "closing.creep_m_s=1"]])
 def test_bad_command_lines_exit_2(argv, capsys):
     with pytest.raises(SystemExit) as stop:
         cli.main(argv)
     assert stop.value.code == 2
     assert "error:" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("flag,value", [("0", False), ("yes", True)])
+def test_eval_missions_sets_flight_config_fields_by_name(flag, value):
+    args = cli.build_parser().parse_args(
+        ["eval", "missions", "--set", f"relocalise={flag}", "--set", "cruise=0.4", "--parallax",
+         "--set", "closing.forget_s=2", "--set", "closing.support=3"])
+    config = cli._flight_config(args)
+    assert config.relocalise is value and config.cruise == 0.4 and config.parallax
+    assert config.closing_config == ClosingConfig(forget_s=2.0, support=3)
 
 
 def test_an_unreadable_map_path_is_one_line(tmp_path, capsys):

@@ -3,17 +3,18 @@ truth beside what the controller was given and did. A developer's aid, not part 
 application (it patches the controller and the simulated Crazyflie to look inside).
 
     MUJOCO_GL=egl python docs/experiments/trace_mission.py SEED MISSION [--no-walkers]
-        [--set looming=1 --set parallax=1 …] [--last 8]
+        [--set looming=1 --set closing.forget_s=2 …] [--last 8]
 
 MISSION is 1-based, as `eval missions --only` counts; the missions are the shipped maps'
-(lab, ring, office), as `eval missions` makes them. `--set` takes any FlightConfig field.
+(lab, ring, office), as `eval missions` makes them. `--set` takes what `eval missions --set`
+does (FlightConfig's fields, closing.FIELD for ClosingConfig's).
 Columns: t, true and estimated position (and yaw), NSIDORA's three readings, the exact
 window distances, what the closing memory holds ahead, the zone, the chosen side, the
 command, people flagged, the avoidance offset, the cross-track error, time cornered, leg.
 """
 import argparse
-import dataclasses
 
+from groundstation import cli
 from groundstation.control import flight as F
 from groundstation.control.flight import FlightConfig
 from groundstation.evaluation import missions as M
@@ -25,14 +26,11 @@ def main() -> None:
     p.add_argument("seed", type=int)
     p.add_argument("mission", type=int)
     p.add_argument("--no-walkers", action="store_true")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE")
+    p.add_argument("--set", action="append", default=[], type=cli._config_setting,
+                   metavar="FIELD=VALUE")
     p.add_argument("--last", type=float, default=8.0, help="seconds before the end to print")
     a = p.parse_args()
-    fields = {f.name: f.type for f in dataclasses.fields(FlightConfig)}
-    config = {}
-    for item in a.set:
-        k, v = item.split("=", 1)
-        config[k] = v not in ("0", "false", "no") if fields[k] in (bool, "bool") else float(v)
+    config = cli.with_settings(FlightConfig(), a.set)
 
     box, rows, last = {}, [], [None]
     init = C.SimCrazyflie.__init__
@@ -63,7 +61,7 @@ def main() -> None:
     C.SimCrazyflie.__init__, F.FlightController.step = spy_init, spy_step
     missions = M.make_missions(["maps/lab.yaml", "maps/ring.yaml", "maps/office.yaml"],
                                max(a.mission, 100), a.seed, walkers=not a.no_walkers)
-    M._init_worker("models/nsidora.pt", "people", FlightConfig(**config))
+    M._init_worker("models/nsidora.pt", "people", config)
     outcome = M.fly(missions[a.mission - 1])
     end = rows[-1][0] if rows else 0.0
     for t, line in rows:

@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 from ..planner import Route
 from ..types import Pose, WindowDistances
 from .avoidance import BLIND, DANGER, SAFE, Arbiter, Decision, Zones
-from .closing import ClosingMemory
+from .closing import ClosingConfig, ClosingMemory
 from .map_obstacles import MapObstacles
 from .person_memory import PersonMemory
 from .relocalise import Relocaliser
@@ -56,6 +56,7 @@ class FlightConfig:
     settle_m: float = 0.4
     relocalise: bool = True  # fix the estimate on the map's side walls (relocalise.py)
     closing: bool = True  # check a learned model's readings against the approach (closing.py)
+    closing_config: ClosingConfig = ClosingConfig()  # ... with these settings
     person_memory_s: float = 3.0  # a person seen near stands there this long after (person_memory.py)
     looming: bool = False  # time to contact in the closing memory (closing.py; experimental)
     parallax: bool = False  # sideways parallax in the closing memory (closing.py; experimental)
