@@ -21,7 +21,9 @@ reason (they look at the corridor's side walls). The memory holds for one line o
 is forgotten when the drone has moved aside or turned, and when the drone has not closed in
 for ``forget_s`` while reading further away (it moved, or the memory was wrong: the drone
 tries again at the pace the new readings allow, which for a face misread far is not slow;
-seed 1 mission 82, docs/NOTES.md). While a person is seen in the window, and for
+seed 1 mission 82, docs/NOTES.md). Held longer than the controller's flip (2 s), the flip
+comes first: that landed all of one seed's box collisions and made as many on the other,
+where the memory was a phantom and the flip slid into a misread box (twenty-eighth session). While a person is seen in the window, and for
 ``person_s`` after, nothing is recorded: a person walking ahead in a corridor does stay
 ahead, and remembered they would stop the drone behind them (the ninth session's attempt
 timed out behind walkers). What was recorded before is still applied: the detector also
