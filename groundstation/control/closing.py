@@ -23,12 +23,13 @@ for ``forget_s`` while reading further away (it moved, or the memory was wrong: 
 tries again at the pace the new readings allow, which for a face misread far is not slow;
 seed 1 mission 82, docs/NOTES.md). Held longer than the controller's flip (2 s), the flip
 comes first: that landed all of one seed's box collisions and made as many on the other,
-where the memory was a phantom and the flip slid into a misread box (twenty-eighth session). While a person is seen in the window, and for
-``person_s`` after, nothing is recorded: a person walking ahead in a corridor does stay
-ahead, and remembered they would stop the drone behind them (the ninth session's attempt
-timed out behind walkers). What was recorded before is still applied: the detector also
-fires on a box face that fills the frame, and wiping the memory then (the tenth session), or
-setting it aside, lost it just when it mattered.
+where the memory was a phantom and the flip slid into a misread box (twenty-eighth
+session). While a person is seen in the window, and for ``person_s`` after, nothing is
+recorded: a person walking ahead in a corridor does stay ahead, and remembered they would
+stop the drone behind them (the ninth session's attempt timed out behind walkers). What was
+recorded before is still applied: the detector also fires on a box face that fills the
+frame, and wiping the memory then (the tenth session), or setting it aside, lost it just
+when it mattered.
 
 With ``--looming`` (experimental, off by default: in `eval missions` it was no safer;
 docs/flight.md), a second witness needs no support: how fast the window grows in the
