@@ -712,24 +712,3 @@ def test_a_side_holds_straight_on_past_a_place():
     assert c.arbiter.side == 1.0
     cmd = c.step(pose(4.0, 0.3), seen(0.9, 1.0, 1.2, t), t)  # past a01, reading the other way
     assert cmd.progress.leg == 1 and c.arbiter.side == 1.0
-
-
-@pytest.mark.parametrize("limit", [0.0, 25.0])
-def test_a_flip_turns_toward_the_new_side_no_faster_than_its_limit(limit):
-    # Blocked at the left edge, the drone flips to the right; the bias toward the new side
-    # turns it at the yaw gain's 40°/s unless the flip's turn is limited (the side windows'
-    # parallax reads only below 0.5 rad/s). Once safe again, the limit is off.
-    c = controller(FlightConfig(flip_after_s=1.0, flip_turn_deg_s=limit))
-    t, cmd = 0.0, None
-    for _ in range(400):
-        cmd = c.step(pose(5.0, c.offset), seen(1.0, 0.4, 0.9, t), t)
-        t += 0.05
-        if c.arbiter.side < 0:
-            break
-    assert c.arbiter.side == -1.0
-    cmd = c.step(pose(5.0, c.offset), seen(1.0, 0.4, 0.9, t), t)
-    assert cmd.yaw_rate == pytest.approx(-limit if limit else -40.0, abs=1e-6)
-    for _ in range(30):  # safe for a while: no flip any more, the turn back is not limited
-        t += 0.05
-        cmd = c.step(pose(5.0, c.offset, yaw=-30.0), seen(3.0, 3.0, 3.0, t), t)
-    assert cmd.yaw_rate > 25.0

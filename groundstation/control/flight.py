@@ -49,7 +49,6 @@ class FlightConfig:
     max_bias_deg: float = 20.0  # heading turned toward the free side at full urgency
     flip_after_s: float = 1.5  # s stopped at the edge of the room before trying the other side
     flip_progress_m: float = 0.5  # m got on along the leg that forgets the time stopped
-    flip_turn_deg_s: float = 0.0  # experimental: the yaw rate through a flip's slide (0: any)
     goal_fade_m: float = 1.2  # offset and bias fade to zero over the last metres
     arrive_m: float = 0.15  # goal reached this close (along and across the last leg) ...
     settled_m_s: float = 0.1  # ... moving slower than this (the land command stops it there)
@@ -101,7 +100,6 @@ class FlightController:
         self._clear_m = math.inf  # m flown along the leg since the last obstacle reading
         self._near_goal_t: float | None = None  # first tick within ``settle_m`` of the goal
         self._heading: float | None = None  # rad, the last tick's leg (for the turn onto the next)
-        self._flip_side = 0.0  # the side flipped to, while its slide lasts
 
     def map_pose(self, pose: Pose) -> Pose:
         return self.relocaliser.correct(pose) if self.relocaliser else pose
@@ -132,7 +130,6 @@ class FlightController:
             # drone chose afresh beside a walker and slid into them (seed 1 mission 46).
             if turn > cfg.corner_deg:
                 self.arbiter.side = 0.0
-            self._flip_side = 0.0
         self._heading = prog.heading
         flown = 0.0 if self._along is None else max(0.0, prog.along - self._along)
         self._along = prog.along
@@ -184,11 +181,6 @@ class FlightController:
             if self._cornered_s > cfg.flip_after_s:
                 self.arbiter.side = -side
                 self._cornered_s, self._cornered_at = 0.0, prog.along
-                self._flip_side = -side
-        if self._flip_side and (self._flip_side != self.arbiter.side or
-                                decision.zone in (SAFE, BLIND) or
-                                _at_edge(self._flip_side, prog.cross, room)):
-            self._flip_side = 0.0
 
         # Heading: down the leg, turned toward the free side while avoiding.
         # The bias fades as the offset uses up the room on that side: turned toward a wall
@@ -198,8 +190,6 @@ class FlightController:
             min(1.0, max(0.0, spare))
         heading_error = math.degrees(wrap(prog.heading + bias - math.radians(pose.yaw)))
         yaw_rate = max(-cfg.yaw_rate_max, min(cfg.yaw_rate_max, cfg.yaw_gain * heading_error))
-        if self._flip_side and cfg.flip_turn_deg_s > 0:
-            yaw_rate = max(-cfg.flip_turn_deg_s, min(cfg.flip_turn_deg_s, yaw_rate))
 
         # Speed along the leg.
         end_speed = 0.0 if self.follower.last_leg else (
