@@ -124,12 +124,11 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
     heading = math.degrees(math.atan2(route.legs[0].end.xy[1] - start.xy[1],
                                       route.legs[0].end.xy[0] - start.xy[0]))
     limit_s = limit_s if limit_s is not None else time_limit(route, config.cruise)
-    if config.looming and not getattr(model, "exact", False):
-        model = WithLooming(model)
-    if config.parallax and not getattr(model, "exact", False):
-        model = WithParallax(model)
-    if config.side_parallax and not getattr(model, "exact", False):
-        model = WithSideParallax(model)
+    if not getattr(model, "exact", False):  # the motion witnesses, for a learned model
+        for on, witness in ((config.looming, WithLooming), (config.parallax, WithParallax),
+                            (config.side_parallax, WithSideParallax)):
+            if on:
+                model = witness(model)
 
     async def body(distances, tasks, sup, t_takeoff):
         return await _follow(drone, camera, distances, tasks, m, route, config, zones, sup,

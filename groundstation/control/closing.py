@@ -174,7 +174,7 @@ class ClosingMemory:
             return math.inf
         return parallax_distance(d.sweep, motion[0], motion[2])
 
-    def _beside(self, d: WindowDistances, motion, t: float) -> tuple[float, float]:
+    def _beside(self, d: WindowDistances, motion) -> tuple[float, float]:
         """The side windows' parallax distances (left, right), as ``_nearby`` keeps them."""
         out = []
         for k, sign in enumerate((1.0, -1.0)):
@@ -186,7 +186,7 @@ class ClosingMemory:
                 r = parallax_distance(sweep, motion[0], motion[2], forward_m_s=motion[1],
                                       bearing_rad=sign * SIDE_BEARING,
                                       max_turn_rad_s=self.cfg.side_turn_rad_s)
-            out.append(self._nearby(self._side_sweeps[k], t, r))
+            out.append(self._nearby(self._side_sweeps[k], d.t, r))
         return out[0], out[1]
 
     def _nearby(self, window: deque, t: float, r: float) -> float:
@@ -231,7 +231,7 @@ class ClosingMemory:
         # near, with nobody in the window; a median of the last few against a stray match.
         motion = self._motion(d)
         side = self._sideways(d, motion)
-        self.beside = self._beside(d, motion, d.t)
+        self.beside = self._beside(d, motion)
         par = self._nearby(self._sweeps, d.t, math.inf if d.people[1] else side)
         self.parallax = par if med < cfg.near_m else math.inf
         for witness in (self.looming, self.parallax):
