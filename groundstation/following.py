@@ -119,7 +119,8 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
     async def body(distances, tasks, sup, t_takeoff):
         loop = asyncio.get_running_loop()
         follower = PersonFollower(config, free=lambda x, y: m.is_free(x, y, margin=0.25),
-                                  clearance=m.clearance, clearances=m.clearances)
+                                  clearance=m.clearance, clearances=m.clearances,
+                                  frees=lambda xs, ys: m.clearances(xs, ys) >= 0.25)
         tm = drone.telemetry
         period = 1.0 / CONTROL_HZ
         next_tick = next_line = loop.time()

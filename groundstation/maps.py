@@ -30,6 +30,7 @@ Every problem is reported as ``FILE: ENTRY: what is wrong; what to do``.
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 import re
 from dataclasses import dataclass, field
@@ -64,11 +65,12 @@ class Corridor:
     width: float
     ends: tuple[tuple[float, float], tuple[float, float]]
 
-    @property
+    # Cached: the follower asks for clearances a few hundred times a control step.
+    @functools.cached_property
     def length(self) -> float:
         return math.dist(*self.ends)
 
-    @property
+    @functools.cached_property
     def axis(self) -> tuple[float, float, float, float]:
         """(x0, y0, ux, uy): the first end and the unit vector toward the other."""
         (x0, y0), (x1, y1) = self.ends

@@ -505,3 +505,55 @@ def test_the_obstacle_network_reads_a_frame_after_the_people_pipeline():
     asyncio.run(main())
     assert order == [(w, k) for k in range(3) for w in ("track", "obstacles")]
 
+
+
+def test_the_follower_tests_points_in_arrays_as_the_map_does_one_by_one():
+    """``frees`` (the map's clearances for many points at once, as follow flights pass it)
+    gives the same predicted walks and lines of sight as ``free`` point by point."""
+    m = load_map("maps/lab.yaml")
+    one = PersonFollower(free=lambda x, y: m.is_free(x, y, margin=0.25))
+    many = PersonFollower(free=lambda x, y: m.is_free(x, y, margin=0.25),
+                          frees=lambda xs, ys: m.clearances(xs, ys) >= 0.25)
+    rng = np.random.default_rng(5)
+    turned = 0
+    for _ in range(60):
+        x, y = rng.uniform(0, 30), rng.uniform(-8, 8)
+        a, bearing = rng.uniform(-math.pi, math.pi), float(rng.choice([-0.2, 0.2]))
+        for f in (one, many):
+            f._pos, f._last_vel = (0.0, x, y), (math.cos(a), math.sin(a))
+            f._heading_xy, f._last_bearing = None, bearing
+        walk = many._walk_on(4.0)
+        assert walk == one._walk_on(4.0) == _walk_point_by_point(one, 4.0)
+        turned += len(walk) > 2 and abs(math.atan2(walk[-1][1] - walk[-2][1],
+                                                   walk[-1][0] - walk[-2][0]) - a) > 0.3
+        b = (rng.uniform(0, 30), rng.uniform(-8, 8))
+        assert many._clear((x, y), b) == one._clear((x, y), b)
+    assert turned >= 3  # walks that turn with a corridor were among them
+
+
+def _walk_point_by_point(f, most_m):
+    """``PersonFollower._walk_on`` as it was written before its points went in arrays: the
+    open run each way stepped out 0.3 m at a time with the scalar ``free``."""
+    from groundstation.control.follow import PATH_STEP_M
+    _, x, y = f._pos
+    heading = math.atan2(f._last_vel[1], f._last_vel[0])
+    side = -1.0 if f._last_bearing > 0 else 1.0
+    path = [(x, y)]
+
+    def run(a, most=3.0):
+        d = 0.3
+        while d <= most and f.free(x + d * math.cos(a), y + d * math.sin(a)):
+            d += 0.3
+        return d - 0.3
+
+    for _ in range(int(most_m / PATH_STEP_M)):
+        turn = 0
+        if run(heading, 1.5) < 1.5:
+            runs = {t: run(heading + math.radians(t * side)) for t in (0, 30, -30, 60, -60, 90, -90)}
+            turn = max(runs, key=runs.get)
+            if runs[turn] < 0.3:
+                break
+        heading += math.radians(turn * side)
+        x, y = x + PATH_STEP_M * math.cos(heading), y + PATH_STEP_M * math.sin(heading)
+        path.append((x, y))
+    return path

@@ -47,6 +47,7 @@ How, and why:
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -111,17 +112,20 @@ class FollowCommand:
 
 class PersonFollower:
     """``free(x, y)``: whether a map point is open floor (the corridor map's test, with a
-    margin): trail points a bad range puts inside a wall are not flown to. ``clearance(x,
-    y)``: metres from a map point to the nearest wall (``CorridorMap.clearance``);
-    ``clearances``, the same for arrays of points (``CorridorMap.clearances``), if given."""
+    margin): trail points a bad range puts inside a wall are not flown to; ``frees``, the
+    same for arrays of points, if given. ``clearance(x, y)``: metres from a map point to the
+    nearest wall (``CorridorMap.clearance``); ``clearances``, the same for arrays of points
+    (``CorridorMap.clearances``), if given."""
 
     def __init__(self, config: FollowConfig = FollowConfig(), free=None, clearance=None,
-                 clearances=None):
+                 clearances=None, frees=None):
         self.cfg = config
         self.free, self.clearance = free, clearance
-        # Lines of sight test many points at once; without the map's array form, one by one.
+        # Lines of sight and open runs test many points at once, on the latency path (a
+        # point at a time they took 1–2 ms a step); without the map's array forms, one by one.
         self.clearances = clearances or (np.vectorize(clearance, otypes=[float])
                                          if clearance is not None else None)
+        self.frees = frees or (np.vectorize(free, otypes=[bool]) if free is not None else None)
         self.range: float | None = None
         self.trail: list[tuple[float, float]] = []  # map frame, oldest first; last = the person
         self._last_bearing = 0.0
@@ -256,17 +260,20 @@ class PersonFollower:
         side = -1.0 if self._last_bearing > 0 else 1.0  # map-frame turn toward that side
         path = [(x, y)]
 
-        def run(a, most=3.0):  # metres of open floor that way, in 0.3 m steps
-            d = 0.3
-            while d <= most and self.free(x + d * math.cos(a), y + d * math.sin(a)):
-                d += 0.3
-            return d - 0.3
+        def open_runs(angles, most=3.0):  # metres of open floor each way, in 0.3 m steps
+            ds = _steps(most)
+            cos = np.array([[math.cos(a)] for a in angles])
+            sin = np.array([[math.sin(a)] for a in angles])
+            free = self.frees(x + ds * cos, y + ds * sin)
+            first_shut = np.where(free[:, :-1].all(axis=1), len(ds) - 1, np.argmin(free, axis=1))
+            return ds[first_shut] - 0.3
 
+        turns = (0, 30, -30, 60, -60, 90, -90)
         for _ in range(steps):
             turn = 0
-            if run(heading, 1.5) < 1.5:
-                runs = {t: run(heading + math.radians(t * side))
-                        for t in (0, 30, -30, 60, -60, 90, -90)}
+            if open_runs([heading], 1.5)[0] < 1.5:
+                runs_m = open_runs([heading + math.radians(t * side) for t in turns])
+                runs = dict(zip(turns, runs_m.tolist()))
                 turn = max(runs, key=runs.get)  # the first of the longest: smaller turns win
                 if runs[turn] < 0.3:
                     break
@@ -281,8 +288,9 @@ class PersonFollower:
     def _clear(self, a, b) -> bool:
         """Whether the straight line a → b is open floor (the map's free test every 0.15 m)."""
         n = max(1, int(math.dist(a, b) / 0.15))
-        return all(self.free(a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n)
-                   for k in range(1, n + 1))
+        k = np.arange(1, n + 1, dtype=float)
+        return bool(self.frees(a[0] + (b[0] - a[0]) * k / n,
+                               a[1] + (b[1] - a[1]) * k / n).all())
 
     def _keeps(self, a, b, margin: float) -> bool:
         """Whether the line a → b keeps ``margin`` from the map's walls (every 0.1 m)."""
@@ -487,6 +495,17 @@ class PersonFollower:
                     s = scale * speed
                     return s * math.cos(a), s * math.sin(a)
         return 0.0, 0.0
+
+
+@functools.cache
+def _steps(most: float) -> np.ndarray:
+    """The distances ``_walk_on`` tests a direction at, 0.3 m apart up to ``most``, summed
+    as the loop they replace summed them, and then the first one past ``most``."""
+    ds, d = [], 0.3
+    while d <= most:
+        ds.append(d)
+        d += 0.3
+    return np.array(ds + [d])
 
 
 def _length(here, points) -> float:
