@@ -109,6 +109,11 @@ def _fault(text: str):
 
 _fraction = _number(0.0, 1.0)
 _seconds = _number(0.0, 3600.0, above_low=True)
+_frame_rate = _number(0.0, 120.0, above_low=True)
+
+
+def _port_or_zero(text: str) -> int:
+    return 0 if text.strip() == "0" else _port(text)
 
 
 # ---------------------------------------------------------------------- sim serve
@@ -129,18 +134,35 @@ def cmd_sim_serve(args) -> int:
                          multiranger=args.multiranger, battery_soc=args.battery,
                          auto_reboot=True, name=f"cf{i}", world=worlds[i], start=start)
             for i in range(args.count)]
+    if args.video_port is not None and not args.map:
+        raise UsageError("--video-port needs --map: the camera shows the map's world")
+    videos = []
     try:
+        if args.video_port is not None:
+            from .sim.camera import SimCamera
+            from .sim.video import VideoServer
+            for i, sim in enumerate(sims):
+                videos.append(VideoServer(
+                    SimCamera(worlds[i], sim, fps=args.fps, seed=args.seed + i),
+                    host=args.host, port=args.video_port + i if args.video_port else 0))
         server = UdpServer(sims, host=args.host, port=args.port).start()
     except OSError as e:
-        raise UsageError(f"cannot serve on {args.host}:{args.port}: {e.strerror or e}; "
-                         f"pick another --port or stop the program using it") from None
+        for v in videos:
+            v.close()
+        what = f" (camera on {args.video_port})" if videos else ""
+        fix = "pick another --port and --video-port" if videos else "pick another --port"
+        raise UsageError(f"cannot serve on {args.host}:{args.port}{what}: {e.strerror or e}; "
+                         f"{fix} or stop the program using it") from None
+    for v in videos:
+        v.start()
     decks = "Flow deck v2" if not args.no_flow_deck else "no Flow deck"
     decks += " + Multi-ranger" if args.multiranger else ""
     decks += f", in {args.map}" if args.map else ""
     print(f"groundstation {__version__}: serving {args.count} simulated Crazyflie 2.1 "
           f"({decks}, seed {args.seed}) over UDP:", flush=True)
-    for uri in server.uris:
-        print(f"  {uri}", flush=True)
+    for i, uri in enumerate(server.uris):
+        print(f"  {uri}" + (f"   camera: {videos[i].url} ({args.fps:g} fps)" if videos else ""),
+              flush=True)
     print(f"connect with cflib or cfclient, e.g.  CFLIB_URI={server.uris[0]} python3 script.py",
           flush=True)
     print("Ctrl-C stops the server.", flush=True)
@@ -156,6 +178,8 @@ def cmd_sim_serve(args) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        for v in videos:
+            v.close()
         server.close()
     print("server stopped", flush=True)
     return 0
@@ -748,7 +772,7 @@ def cmd_bench(args) -> int:
         "render": ("timing the simulated world (about 5 s)", lambda m: m.run()),
         "looming": ("rendering approaches to a box face (about 20 s)", lambda m: m.run()),
         "parallax": ("rendering slides across a box face (about 30 s)", lambda m: m.run()),
-        "pipeline": ("following a simulated walker in real time (about 30 s)",
+        "pipeline": ("following a simulated walker in real time, twice (about 70 s)",
                      lambda m: m.run(detector=args.detector)),
         "link": ("measuring the link (about 30 s)",
                  lambda m: m.run(seconds=args.seconds, connects=args.connects)),
@@ -857,6 +881,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="fly in the world built from this corridor map (walls, obstacles, "
                             "people: collisions crash the drone, the Multi-ranger sees them); "
                             "the drone starts at the map's first place")
+    serve.add_argument("--video-port", type=_port_or_zero, metavar="PORT",
+                       help="also serve each drone's FPV camera (needs --map) as an MJPEG "
+                            "stream at http://HOST:PORT/fpv.mjpg, drone i on PORT + i (0: "
+                            "free ports), for `fly`/`follow --uri udp://… --camera URL`")
+    serve.add_argument("--fps", type=_frame_rate, default=30.0,
+                       help="camera frames per second with --video-port (default 30)")
     serve.add_argument("--battery", type=_fraction, default=1.0,
                        help="battery charge at power-on, 0-1 (default 1.0)")
     serve.set_defaults(func=cmd_sim_serve)

@@ -96,6 +96,8 @@ def test_camera_check_reports_a_file_and_refuses_a_missing_device(tmp_path, caps
 @pytest.mark.parametrize("argv", [["fly", "--to", "room235", "--dry-run", "--warp-speed"],
                                   ["route", "--to", "room235", "--map"],
                                   ["sim", "serve", "--port", "70000"],
+                                  ["sim", "serve", "--map", "maps/lab.yaml", "--video-port",
+                                   "0", "--fps", "0"],
                                   ["bench", "--seconds", "-3"],
                                   ["eval", "missions", "--set", "warp=1"],
                                   ["eval", "missions", "--set", "relocalise=maybe"],
