@@ -128,7 +128,12 @@ def cmd_sim_serve(args) -> int:
         m = load_map(args.map)
         worlds = [MapWorld(m, seed=args.seed + i) for i in range(args.count)]
         for w in worlds:
+            if args.people_wait is not None:
+                for walker in w.walkers:  # from the start of their path, as a scene is set
+                    walker.travelled = walker.offset = 0.0
             w.drone_starts_at(*m.start.xy)
+            if args.people_wait is not None:
+                w.hold_people()
         start = (*m.start.xy, 0.0, 0.0)
     sims = [SimCrazyflie(seed=args.seed + i, flow_deck=not args.no_flow_deck,
                          multiranger=args.multiranger, battery_soc=args.battery,
@@ -136,6 +141,8 @@ def cmd_sim_serve(args) -> int:
             for i in range(args.count)]
     if args.video_port is not None and not args.map:
         raise UsageError("--video-port needs --map: the camera shows the map's world")
+    if args.people_wait is not None and not args.map:
+        raise UsageError("--people-wait needs --map: the people are the map's")
     videos = []
     try:
         if args.video_port is not None:
@@ -172,6 +179,8 @@ def cmd_sim_serve(args) -> int:
     try:
         while not stop.wait(0.2):
             for i, sim in enumerate(sims):
+                if args.people_wait is not None and sim.body.z > 0.3:
+                    worlds[i].release_people(sim.t + args.people_wait)
                 for t, what in sim.events[seen[i]:]:
                     print(f"[{server.uris[i]} t={t:.2f}s] {what}", flush=True)
                 seen[i] = len(sim.events)
@@ -885,6 +894,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="also serve each drone's FPV camera (needs --map) as an MJPEG "
                             "stream at http://HOST:PORT/fpv.mjpg, drone i on PORT + i (0: "
                             "free ports), for `fly`/`follow --uri udp://… --camera URL`")
+    serve.add_argument("--people-wait", type=_number(0.0, 3600.0), metavar="S",
+                       help="with --map: the map's people stand at the start of their paths "
+                            "until the drone has been in the air S seconds (a scene for "
+                            "`follow`: someone in front of the camera at take-off)")
     serve.add_argument("--fps", type=_frame_rate, default=30.0,
                        help="camera frames per second with --video-port (default 30)")
     serve.add_argument("--battery", type=_fraction, default=1.0,

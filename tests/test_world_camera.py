@@ -359,3 +359,27 @@ def test_a_person_off_their_path_walks_round_its_corners_without_a_jump():
     assert max(steps) < 0.03  # a walker's 1 cm, give or take the turn; not 0.8 m at once
     x, y, _, _ = w.where()
     assert (x, y) == pytest.approx((20.55, 4.0))  # now right of the northward leg: east
+
+
+def test_held_people_stand_until_released_then_walk_their_path():
+    w = MapWorld(corridor(people=[[[1, 0], [9, 0]]]), seed=2)
+    w.walkers[0].travelled = w.walkers[0].offset = 0.0
+    w.hold_people()
+    for k in range(1, 31):
+        w.advance_to(0.1 * k)
+    assert w.people_states()[0][:2] == pytest.approx((1.0, 0.0), abs=0.05)  # 3 s: still there
+    w.release_people(4.0)
+    for k in range(31, 61):
+        w.advance_to(0.1 * k)
+    x, y, _ = w.people_states()[0]
+    assert x == pytest.approx(1.0 + 2.0, abs=0.2) and abs(y) < 0.1  # walked from t = 4 s on
+    w.release_people(100.0)  # released people are not held again by a later release
+    w.advance_to(6.5)
+    assert w.people_states()[0][0] > x
+
+
+def test_sim_serve_holds_the_map_people_only_with_a_map(capsys):
+    from groundstation import cli
+    assert cli.main(["sim", "serve", "--people-wait", "2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--people-wait needs --map" in err[0]

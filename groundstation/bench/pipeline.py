@@ -91,9 +91,9 @@ def _serve_walk(map_path: str, seed: int, walk, fps: float, start_after: float, 
         path, start = walk
         world = MapWorld(m, seed, people=[(path, 1.0)])
         person = world.walkers[0]
-        person.wait_until = float("inf")  # walks once the drone is up: see below
         person.travelled = person.offset = 0.0
         world.drone_starts_at(start[0], start[1])
+        world.hold_people()  # they walk once the drone is up: see below
         sim = SimCrazyflie(seed, start=(start[0], start[1], 0.0, start[2]), world=world,
                            name="bench")
         udp = UdpServer([sim], port=0).start()
@@ -104,8 +104,8 @@ def _serve_walk(map_path: str, seed: int, walk, fps: float, start_after: float, 
     conn.send({"uri": udp.uris[0], "video": video.url})
     try:
         while not conn.poll(0.05):
-            if person.wait_until == float("inf") and sim.body.z > 0.3:
-                person.wait_until = sim.t + start_after
+            if sim.body.z > 0.3:
+                world.release_people(sim.t + start_after)
         conn.recv()
         conn.send({"frames": video.frames, "render_ms_p50":
                    float(np.median(video.render_s)) * 1000 if video.render_s else None,

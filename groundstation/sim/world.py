@@ -369,6 +369,18 @@ class MapWorld:
                         break
                     w.travelled += 0.1
 
+    def hold_people(self) -> None:
+        """Everyone stands at the start of their path (or, near the drone, as far along as
+        ``drone_starts_at`` put them) until :meth:`release_people`."""
+        for w in self.walkers:
+            w.wait_until = math.inf
+
+    def release_people(self, t: float) -> None:
+        """Held people set off at simulated time ``t``."""
+        for w in self.walkers:
+            if w.wait_until == math.inf:
+                w.wait_until = t
+
     def _drone_relative(self, x: float, y: float, heading: float) -> tuple[float, float]:
         """The drone's position in a walker's frame: (ahead, to the left); far away if none.
         A drone on the floor counts too: people step round it, not on it."""
