@@ -16,6 +16,7 @@ from __future__ import annotations
 import abc
 import asyncio
 import contextlib
+import os
 import threading
 import time
 from dataclasses import dataclass
@@ -96,6 +97,9 @@ def _open_capture(source: str | int) -> cv2.VideoCapture:
     # OpenCV's own warnings on a failed open go to stderr; the error below says it in a line.
     with contextlib.suppress(AttributeError):
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+    # FFmpeg's own lines ("Stream ends prematurely" when a stream's server goes) too: the
+    # camera's health says what happened, once, in words.
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     cap = cv2.VideoCapture(source)
     if not cap.isOpened():
         cap.release()
@@ -145,8 +149,10 @@ class CaptureCamera(FrameSource):
             ok, image = cap.read()
             if not ok or image is None:
                 self.ended = True
-                self.error = "the camera stopped delivering frames" if isinstance(
-                    self.source, int) else "end of the video"
+                self.error = ("the camera" if isinstance(self.source, int) else "the stream"
+                              if "://" in str(self.source) else None)
+                self.error = f"{self.error} stopped delivering frames" if self.error else \
+                    "end of the video"
                 return
             t = loop.time()
             pos = cap.get(cv2.CAP_PROP_POS_FRAMES)

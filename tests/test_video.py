@@ -83,3 +83,25 @@ def test_pipeline_bench_flies_with_the_simulator_in_its_own_process():
     table = pipeline.format_table({**r, "capture_latency_p50_ms": None, "apart": r,
                                    "capture_latency_p99_ms": None, "peak_rss_mb": 0.0})
     assert "simulator in its own process" in table and "from each frame's arrival" in table
+
+
+def test_a_stream_whose_server_goes_says_so_once(served_view, capfd):
+    server, _ = served_view
+
+    async def watch():
+        cam = CaptureCamera(server.url)
+        await cam.start()
+        try:
+            await asyncio.wait_for(cam.frames.next(0), 10)
+            server.close()
+            for _ in range(100):
+                if cam.health(0.0).ended:
+                    break
+                await asyncio.sleep(0.1)
+            return cam.health(0.0)
+        finally:
+            await cam.close()
+
+    health = asyncio.run(watch())
+    assert health.ended and health.error == "the stream stopped delivering frames"
+    assert "Stream ends prematurely" not in capfd.readouterr().err  # no FFmpeg chatter
