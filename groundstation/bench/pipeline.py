@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 SHIPPED = Path(__file__).resolve().parent.parent.parent / "models"
+START_AFTER_S = 3.0  # s before the walker sets off: from the start (dry run), from take-off (apart)
 
 
 def _pct(values, q):
@@ -46,12 +47,11 @@ def run_in_process(map_path: str = "maps/lab.yaml", seed: int = 0, detector: str
     m = load_map(map_path)
     heading = SHIPPED / "heading.pt"
     nsidora = SHIPPED / "nsidora.pt"
-    walk = ([(2.2, 0.0), (2.2 + walk_m, 0.0)], (0.0, 0.0, 0.0))  # along the lab's corridor
-    r = dry_run_follow(m, seed=seed, walk=walk, detector=detector,
+    r = dry_run_follow(m, seed=seed, walk=_walk(walk_m), detector=detector,
                        heading_model=str(heading) if heading.exists() else None,
                        model=NSIDORA(nsidora) if nsidora.exists() else None,
                        progress=lambda line: None, realtime=True, mode="stream",
-                       start_after=3.0, extra_people=False)
+                       start_after=START_AFTER_S, extra_people=False)
     rep = r.report
     from_capture = rep.latencies_s() if rep else []
     return {"map": map_path, "detector": detector,
@@ -61,6 +61,12 @@ def run_in_process(map_path: str = "maps/lab.yaml", seed: int = 0, detector: str
             "in_view": r.in_view, "flight_s": rep.flight_s if rep else None,
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             "error": str(r.error) if r.error else None}
+
+
+def _walk(walk_m: float):
+    """The walk both flights follow: (path, drone start), straight along the lab's corridor
+    from 2.2 m in front of the drone."""
+    return [(2.2, 0.0), (2.2 + walk_m, 0.0)], (0.0, 0.0, 0.0)
 
 
 def _figures(latencies: list[float], report) -> dict:
@@ -90,8 +96,7 @@ def _serve_walk(map_path: str, seed: int, walk, fps: float, start_after: float, 
         m = load_map(map_path)
         path, start = walk
         world = MapWorld(m, seed, people=[(path, 1.0)])
-        person = world.walkers[0]
-        person.travelled = person.offset = 0.0
+        world.walkers[0].travelled = world.walkers[0].offset = 0.0
         world.drone_starts_at(start[0], start[1])
         world.hold_people()  # they walk once the drone is up: see below
         sim = SimCrazyflie(seed, start=(start[0], start[1], 0.0, start[2]), world=world,
@@ -136,8 +141,7 @@ def run_apart(map_path: str = "maps/lab.yaml", seed: int = 0, detector: str = "p
     from ..perception.people import PersonPerception, make_detector
     from ..sim.world import CameraSpec
     m = load_map(map_path)
-    walk = ([(2.2, 0.0), (2.2 + walk_m, 0.0)], (0.0, 0.0, 0.0))
-    start_after = 3.0
+    walk, start_after = _walk(walk_m), START_AFTER_S
     ctx = multiprocessing.get_context("spawn")  # no MuJoCo or OpenGL state inherited
     here, there = ctx.Pipe()
     proc = ctx.Process(target=_serve_walk, args=(map_path, seed, walk, fps, start_after, there),
