@@ -105,3 +105,29 @@ def test_a_stream_whose_server_goes_says_so_once(served_view, capfd):
     health = asyncio.run(watch())
     assert health.ended and health.error == "the stream stopped delivering frames"
     assert "Stream ends prematurely" not in capfd.readouterr().err  # no FFmpeg chatter
+
+
+def test_sim_serve_prints_where_each_drone_s_camera_streams():
+    import re
+    import socket
+    import subprocess
+    import sys
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.Popen([sys.executable, "-m", "groundstation", "sim", "serve", "--map",
+                             "maps/lab.yaml", "--port", str(port), "--video-port", "0",
+                             "--fps", "10", "--people-wait", "1"],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        banner = [proc.stdout.readline() for _ in range(2)]
+        url = re.search(r"camera: (http://\S+/fpv\.mjpg) \(10 fps\)", banner[1]).group(1)
+        assert f"udp://127.0.0.1:{port}" in banner[1]
+        cap = cv2.VideoCapture(url)
+        frames = [cap.read() for _ in range(3)]
+        cap.release()
+        assert all(ok and image.shape == (160, 256, 3) for ok, image in frames)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
