@@ -175,12 +175,16 @@ def cmd_sim_serve(args) -> int:
     print("Ctrl-C stops the server.", flush=True)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    seen = [0] * len(sims)
+    seen, reported = [0] * len(sims), [False] * len(sims)
     try:
         while not stop.wait(0.2):
             for i, sim in enumerate(sims):
                 if args.people_wait is not None and sim.body.z > 0.3:
                     worlds[i].release_people(sim.t + args.people_wait)
+                if videos and videos[i].error and not reported[i]:
+                    reported[i] = True
+                    print(f"[{server.uris[i]}] camera stream ended: {videos[i].error}",
+                          flush=True)
                 for t, what in sim.events[seen[i]:]:
                     print(f"[{server.uris[i]} t={t:.2f}s] {what}", flush=True)
                 seen[i] = len(sim.events)

@@ -131,3 +131,29 @@ def test_sim_serve_prints_where_each_drone_s_camera_streams():
     finally:
         proc.terminate()
         proc.wait(timeout=10)
+
+
+def test_a_camera_that_fails_ends_its_stream_and_says_why():
+    import threading
+
+    class Breaking:
+        fps, world = 20.0, type("W", (), {"close": lambda self: None})()
+        fail = threading.Event()
+
+        def capture(self):
+            if self.fail.is_set():
+                raise RuntimeError("no GL context")
+            return np.zeros((16, 16, 3), np.uint8), None, 0.0
+
+    camera = Breaking()
+    server = VideoServer(camera).start()
+    try:
+        cap = cv2.VideoCapture(server.url)
+        first = cap.read()[0]
+        camera.fail.set()
+        reads = [cap.read()[0] for _ in range(10)]
+        cap.release()
+        assert first and not reads[-1]  # pictures, then the end of the stream
+        assert server.error == "the camera's render failed: RuntimeError: no GL context"
+    finally:
+        server.close()

@@ -36,6 +36,7 @@ class VideoServer:
         self._seq = 0
         self._stop = threading.Event()
         self.frames = 0
+        self.error = ""  # why the stream ended early, if it did
         self.render_s: list[float] = []  # wall time per frame: render, artefacts, encoding
         self._http = http.server.ThreadingHTTPServer((host, port), self._handler())
         self._http.daemon_threads = True
@@ -69,6 +70,11 @@ class VideoServer:
                         self._cond.notify_all()
                 due += period
                 self._stop.wait(max(0.0, due - time.monotonic()))
+        except Exception as exc:  # noqa: BLE001 - a dead camera ends the stream, and says why
+            self.error = f"the camera's render failed: {exc.__class__.__name__}: {exc}"
+            self._stop.set()  # viewers see the stream end, as when a receiver loses power
+            with self._cond:
+                self._cond.notify_all()
         finally:
             self.camera.world.close()  # the renderer belongs to this thread
 
