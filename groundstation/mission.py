@@ -35,7 +35,8 @@ from .control.relocalise import Relocaliser
 from .control.safety import (CONTINUE, DOWN, ESTOP, HOVER, LAND, RECONNECT, Observed,
                              SafetyConfig, Supervisor, Trip)
 from .drone import Drone
-from .errors import ConnectError, GroundstationError, NotAtGoalError, PerceptionError
+from .errors import (ConnectError, GroundstationError, InterruptedFlight, NotAtGoalError,
+                     PerceptionError)
 from .maps import CorridorMap
 from .perception import ObstacleModel, run_obstacle_perception
 from .perception.looming import WithLooming
@@ -216,7 +217,11 @@ async def airborne(drone: Drone, uri: str, camera: FrameSource, model: ObstacleM
                     err.exit_code = trip.exit_code
                 raise err from None
             await drone.land()
-            return await landed(result, loop.time() - t_takeoff)
+            try:
+                report = await landed(result, loop.time() - t_takeoff)
+            finally:
+                _raise_if_signalled(sup, drone)
+            return report
         except BaseException as exc:
             for task in tasks:
                 task.cancel()
@@ -305,8 +310,7 @@ async def _respond(trip: Trip, drone: Drone, uri: str, goal, sup: Supervisor, pr
     ``goal``: (name, (x, y)) of a flight's goal, or None."""
 
     def where() -> str:
-        p = drone.telemetry.pose_channel.value
-        return f"({p.x:.2f}, {p.y:.2f})" if p else "(position unknown)"
+        return _where(drone)
 
     def short() -> str:
         p = drone.telemetry.pose_channel.value
@@ -373,6 +377,20 @@ async def _reconnect_and_land(trip, drone, uri, sup, progress, connect_timeout, 
                 f"{pos} until its battery runs low; get within radio range, or switch it off")
     return (f"no answer for {sup.cfg.reconnect_s:g} s: without setpoints the firmware has "
             f"stopped the motors near {pos}")
+
+
+def _raise_if_signalled(sup: Supervisor, drone: Drone) -> None:
+    """A Ctrl-C or SIGTERM that came while the flight's own last landing was under way: the
+    drone landed, and whoever sent it (a user, an evaluation) still means it."""
+    if sup.interrupts or sup.terminated:
+        what = "terminated (SIGTERM)" if sup.terminated else "interrupted (Ctrl-C)"
+        raise InterruptedFlight(f"{what} during the final landing: landed at {_where(drone)}",
+                                143 if sup.terminated else 130)
+
+
+def _where(drone: Drone) -> str:
+    p = drone.telemetry.pose_channel.value
+    return f"({p.x:.2f}, {p.y:.2f})" if p else "(position unknown)"
 
 
 async def _settled_pose(drone: Drone) -> Pose | None:

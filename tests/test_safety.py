@@ -230,3 +230,42 @@ def test_the_fly_command_reports_an_injected_fault_in_one_line(spec, code, messa
     assert len(err) == 1 and err[0].startswith("groundstation: ") and message in err[0]
     assert f"[fault injected: {spec}]" in captured.out and "safety: " in captured.out
     assert "Traceback" not in captured.out + captured.err
+
+
+@pytest.mark.parametrize("signal_name,code", [("terminate", 143), ("interrupt", 130)])
+def test_a_signal_during_the_final_landing_still_ends_the_run(lockstep, signal_name, code):
+    """The flight has arrived and is landing when SIGTERM (or Ctrl-C) comes: it lands, and
+    the caller hears of the signal (an evaluation must stop, not fly the next mission)."""
+    import asyncio
+
+    from groundstation.drone import Drone
+    from groundstation.errors import InterruptedFlight
+    from groundstation.mission import airborne
+    from groundstation.perception import OracleDistances
+    from groundstation.sim.camera import SimCamera
+    from groundstation.sim.world import MapWorld
+
+    m = load_map("maps/lab.yaml")
+    world = MapWorld(m, seed=1)
+    world.drone_starts_at(*m.start.xy)
+    landed_calls = []
+
+    async def body(distances, tasks, sup, t_takeoff):
+        await asyncio.sleep(1.0)
+        getattr(sup, signal_name)()  # as the signal handler does, just as the flight ends
+        return "arrived"
+
+    async def landed(result, flight_s):
+        landed_calls.append(result)
+        return result
+
+    async def flight(uri, sim):
+        drone = Drone()
+        with pytest.raises(InterruptedFlight) as stop:
+            await airborne(drone, uri, SimCamera(world, sim), OracleDistances(), m,
+                           (*m.start.xy, 0.0), "start", body, landed, progress=lambda s: None)
+        return stop.value, drone.airborne
+
+    (error, airborne_after), sim = lockstep(flight, world=world, start=(*m.start.xy, 0.0, 0.0))
+    assert error.exit_code == code and "during the final landing: landed at" in str(error)
+    assert landed_calls == ["arrived"] and not airborne_after and sim.body.z < 0.05
