@@ -28,6 +28,11 @@ from .channels import Latest
 from .errors import CameraError
 from .types import Frame
 
+# FFmpeg's own log lines ("Stream ends prematurely" when a stream's server goes) stay off the
+# console: the camera's health says what happened, once, in words. OpenCV reads this when it
+# first uses FFmpeg in the process, so here, before any capture or writer.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+
 FROZEN_MIN_REPEATS = 3  # identical frames in a row before a picture counts as frozen
 DARK_LEVEL = 6.0  # mean grey level (0-255) below which a picture counts as black
 
@@ -97,9 +102,6 @@ def _open_capture(source: str | int) -> cv2.VideoCapture:
     # OpenCV's own warnings on a failed open go to stderr; the error below says it in a line.
     with contextlib.suppress(AttributeError):
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
-    # FFmpeg's own lines ("Stream ends prematurely" when a stream's server goes) too: the
-    # camera's health says what happened, once, in words.
-    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     cap = cv2.VideoCapture(source)
     if not cap.isOpened():
         cap.release()
