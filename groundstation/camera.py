@@ -151,10 +151,9 @@ class CaptureCamera(FrameSource):
             ok, image = cap.read()
             if not ok or image is None:
                 self.ended = True
-                self.error = ("the camera" if isinstance(self.source, int) else "the stream"
-                              if "://" in str(self.source) else None)
-                self.error = f"{self.error} stopped delivering frames" if self.error else \
-                    "end of the video"
+                kind = "the camera" if isinstance(self.source, int) else \
+                    "the stream" if "://" in str(self.source) else None
+                self.error = f"{kind} stopped delivering frames" if kind else "end of the video"
                 return
             t = loop.time()
             pos = cap.get(cv2.CAP_PROP_POS_FRAMES)

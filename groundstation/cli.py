@@ -121,6 +121,10 @@ def cmd_sim_serve(args) -> int:
     from .sim.crazyflie import SimCrazyflie
     from .sim.udp import UdpServer
 
+    if args.video_port is not None and not args.map:
+        raise UsageError("--video-port needs --map: the camera shows the map's world")
+    if args.people_wait is not None and not args.map:
+        raise UsageError("--people-wait needs --map: the people are the map's")
     worlds, start = [None] * args.count, (0.0, 0.0, 0.0, 0.0)
     if args.map:
         from .maps import load_map
@@ -139,10 +143,6 @@ def cmd_sim_serve(args) -> int:
                          multiranger=args.multiranger, battery_soc=args.battery,
                          auto_reboot=True, name=f"cf{i}", world=worlds[i], start=start)
             for i in range(args.count)]
-    if args.video_port is not None and not args.map:
-        raise UsageError("--video-port needs --map: the camera shows the map's world")
-    if args.people_wait is not None and not args.map:
-        raise UsageError("--people-wait needs --map: the people are the map's")
     videos = []
     try:
         if args.video_port is not None:
