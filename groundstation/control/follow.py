@@ -505,7 +505,9 @@ def _steps(most: float) -> np.ndarray:
     while d <= most:
         ds.append(d)
         d += 0.3
-    return np.array(ds + [d])
+    out = np.array(ds + [d])
+    out.flags.writeable = False  # cached: shared by every call
+    return out
 
 
 def _length(here, points) -> float:
