@@ -137,7 +137,7 @@ def cmd_sim_serve(args) -> int:
                     walker.travelled = walker.offset = 0.0
             w.drone_starts_at(*m.start.xy)
             if args.people_wait is not None:
-                w.hold_people()
+                w.hold_people(after_takeoff_s=args.people_wait)
         start = (*m.start.xy, 0.0, 0.0)
     sims = [SimCrazyflie(seed=args.seed + i, flow_deck=not args.no_flow_deck,
                          multiranger=args.multiranger, battery_soc=args.battery,
@@ -179,8 +179,6 @@ def cmd_sim_serve(args) -> int:
     try:
         while not stop.wait(0.2):
             for i, sim in enumerate(sims):
-                if args.people_wait is not None and sim.body.z > 0.3:
-                    worlds[i].release_people(sim.t + args.people_wait)
                 if videos and videos[i].error and not reported[i]:
                     reported[i] = True
                     print(f"[{server.uris[i]}] camera stream ended: {videos[i].error}",

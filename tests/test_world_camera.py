@@ -383,3 +383,18 @@ def test_sim_serve_holds_the_map_people_only_with_a_map(capsys):
     assert cli.main(["sim", "serve", "--people-wait", "2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--people-wait needs --map" in err[0]
+
+
+def test_people_held_until_take_off_set_off_that_long_after_it():
+    w = MapWorld(corridor(people=[[[1, 0], [9, 0]]]), seed=2)
+    w.walkers[0].travelled = w.walkers[0].offset = 0.0
+    w.drone_starts_at(-0.5, 0.0)
+    w.hold_people(after_takeoff_s=1.0)
+    x0 = w.people_states()[0][0]  # 2 m from the drone (drone_starts_at moved them on)
+    for k in range(1, 21):  # 2 s on the floor: nobody moves
+        w.advance_to(0.1 * k)
+    assert w.people_states()[0][0] == pytest.approx(x0, abs=0.05)
+    w.collision(-0.5, 0.0, 0.5)  # the drone is up at t = 2 s
+    for k in range(21, 41):
+        w.advance_to(0.1 * k)
+    assert w.people_states()[0][0] == pytest.approx(x0 + 1.0, abs=0.2)  # walking since 3 s

@@ -98,7 +98,7 @@ def _serve_walk(map_path: str, seed: int, walk, fps: float, start_after: float, 
         world = MapWorld(m, seed, people=[(path, 1.0)])
         world.walkers[0].travelled = world.walkers[0].offset = 0.0
         world.drone_starts_at(start[0], start[1])
-        world.hold_people()  # they walk once the drone is up: see below
+        world.hold_people(after_takeoff_s=start_after)
         sim = SimCrazyflie(seed, start=(start[0], start[1], 0.0, start[2]), world=world,
                            name="bench")
         udp = UdpServer([sim], port=0).start()
@@ -108,10 +108,7 @@ def _serve_walk(map_path: str, seed: int, walk, fps: float, start_after: float, 
         return
     conn.send({"uri": udp.uris[0], "video": video.url})
     try:
-        while not conn.poll(0.05):
-            if sim.body.z > 0.3:
-                world.release_people(sim.t + start_after)
-        conn.recv()
+        conn.recv()  # until the bench says stop
         conn.send({"frames": video.frames, "render_ms_p50":
                    float(np.median(video.render_s)) * 1000 if video.render_s else None,
                    "crashed": bool(sim.crashed)})

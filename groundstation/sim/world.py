@@ -31,6 +31,7 @@ WALL_THICKNESS = 0.1  # m
 DRONE_RADIUS = 0.07  # m: a Crazyflie 2.1 with propellers spans about 13 cm
 DRONE_HALF_HEIGHT = 0.02
 BODY_BAND_M = 0.03  # m above and below the drone's centre the labels look (its body: ±0.02)
+AIRBORNE_Z = 0.3  # m: above this the drone counts as flying (for people held until take-off)
 PEOPLE_UPDATE_S = 0.02  # people move in 20 ms steps (a 1.1 m/s walker moves 2 cm)
 NO_HIT = math.inf
 # How people make way for a drone ahead of them (m, m/s): within YIELD_* they step up to
@@ -173,6 +174,7 @@ class MapWorld:
         self._people_t = -math.inf
         self.t = 0.0
         self.drone_xyz: tuple[float, float, float] | None = None  # where the drone last was
+        self._release_after_takeoff_s: float | None = None  # see hold_people
         self._angles = camera.column_angles()
         self._person_geoms = [self._geoms_of(f"person{i}") for i in range(len(self.walkers))]
         self.advance_to(0.0)
@@ -301,6 +303,9 @@ class MapWorld:
         with self._lock:
             dt = t - self._people_t
             self.t = t
+            if self._release_after_takeoff_s is not None and self.drone_xyz is not None \
+                    and self.drone_xyz[2] > AIRBORNE_Z:
+                self.release_people(t + self._release_after_takeoff_s)
             if 0 <= dt < PEOPLE_UPDATE_S:
                 return
             self._people_t = t
@@ -369,14 +374,17 @@ class MapWorld:
                         break
                     w.travelled += 0.1
 
-    def hold_people(self) -> None:
+    def hold_people(self, after_takeoff_s: float | None = None) -> None:
         """Everyone stands at the start of their path (or, near the drone, as far along as
-        ``drone_starts_at`` put them) until :meth:`release_people`."""
+        ``drone_starts_at`` put them) until :meth:`release_people`, or with
+        ``after_takeoff_s`` until the drone has been in the air that long."""
+        self._release_after_takeoff_s = after_takeoff_s
         for w in self.walkers:
             w.wait_until = math.inf
 
     def release_people(self, t: float) -> None:
         """Held people set off at simulated time ``t``."""
+        self._release_after_takeoff_s = None
         for w in self.walkers:
             if w.wait_until == math.inf:
                 w.wait_until = t
