@@ -7,6 +7,7 @@ Exit codes: 0 success; 1 unexpected error; 2 bad usage or input; 3 no connection
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import signal
@@ -198,6 +199,9 @@ def cmd_sim_serve(args) -> int:
 
 # ---------------------------------------------------------------------- route
 DEFAULT_MAP = "maps/lab.yaml"
+RECORD_HELP = ("keep the flight in DIR (a new folder): the camera's video, the position "
+               "estimate, the obstacle readings, the setpoints sent and the messages, each "
+               "with its time, and the outcome; `groundstation recording show DIR` sums it up")
 NO_CLOSING_HELP = ("trust each frame's obstacle reading as it is: no closing memory (by default "
                    "a reading that does not get nearer as the drone flies toward it is "
                    "checked against the earlier ones; docs/flight.md)")
@@ -280,9 +284,28 @@ def cmd_fly(args) -> int:
     if args.inject and not args.dry_run:
         raise UsageError("--inject needs --dry-run: faults are injected into the simulator")
     model = _with_people(_obstacle_model(args), args.detector, args.fov)
-    if not args.dry_run:
-        return _fly_real(args, m, route, goal, model)
-    return _fly_dry_run(args, m, route, goal, model)
+    info = {"kind": "fly", "map": str(m.source), "route": [p.id for p in route.places],
+            "obstacles": model.name if model else "oracle", "dry_run": args.dry_run,
+            "uri": args.uri, "seed": args.seed if args.dry_run else None}
+    with _recording(args, info) as (rec, say):
+        if not args.dry_run:
+            return _fly_real(args, m, route, goal, model, rec, say)
+        return _fly_dry_run(args, m, route, goal, model, rec, say)
+
+
+def _say(line: str) -> None:
+    print(line, flush=True)
+
+
+@contextlib.contextmanager
+def _recording(args, info: dict):
+    """``--record DIR``: (the FlightRecorder, a progress that also records each line), else
+    (None, print). The outcome goes into the recording as the flight ends."""
+    from .recorder import maybe_recording
+    with maybe_recording(args.record, info) as rec:
+        if rec is not None:
+            _say(f"recording the flight into {rec.folder}/")
+        yield rec, rec.tee(_say) if rec is not None else _say
 
 
 SHIPPED_MODEL = "models/nsidora.pt"
@@ -326,18 +349,18 @@ def _with_people(model, detector: str, hfov_deg: float):
     return with_people(model, detector, hfov_deg)
 
 
-def _fly_real(args, m, route, goal, model) -> int:
+def _fly_real(args, m, route, goal, model, rec, say) -> int:
     import asyncio
 
     from .camera import CaptureCamera, parse_source
     from .drone import Drone
     from .mission import fly_to
 
-    print(f"flying {args.uri} on {model.name}, camera {args.camera}", flush=True)
+    say(f"flying {args.uri} on {model.name}, camera {args.camera}")
     asyncio.run(fly_to(Drone(mode=args.mode), args.uri, CaptureCamera(parse_source(args.camera)),
-                       model, m, route, progress=lambda line: print(line, flush=True),
+                       model, m, route, progress=say,
                        config=_flight_config(args, cruise=args.speed), safety=args.safety,
-                       limit_s=args.timeout))
+                       limit_s=args.timeout, recorder=rec))
     return 0
 
 
@@ -350,7 +373,7 @@ def _flight_config(args, **more):
     return with_settings(config, getattr(args, "set", None) or ())  # eval missions --set
 
 
-def _fly_dry_run(args, m, route, goal, model) -> int:
+def _fly_dry_run(args, m, route, goal, model, rec, say) -> int:
     from .errors import FlightError
     from .sim.camera import Artefacts
     from .sim.dryrun import dry_run
@@ -358,19 +381,18 @@ def _fly_dry_run(args, m, route, goal, model) -> int:
 
     seen = "oracle (the simulator's exact distances)" if model is None else \
         f"{model.name} ({getattr(model, 'backend', 'python')})"
-    print(f"dry run: simulated Crazyflie (seed {args.seed}) under cflib, MuJoCo world from "
-          f"{m.source}, perception: {seen}", flush=True)
-    result = dry_run(m, route, seed=args.seed, model=model,
-                     progress=lambda line: print(line, flush=True),
+    say(f"dry run: simulated Crazyflie (seed {args.seed}) under cflib, MuJoCo world from "
+        f"{m.source}, perception: {seen}")
+    result = dry_run(m, route, seed=args.seed, model=model, progress=say, recorder=rec,
                      camera=CameraSpec(hfov_deg=args.fov),
                      artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
                      config=_flight_config(args, cruise=args.speed), realtime=args.realtime,
                      limit_s=args.timeout, faults=args.inject, mode=args.mode,
                      safety=args.safety)
     speed = result.sim_time_s / max(result.wall_s, 1e-9)
-    print(f"dry run: {result.sim_time_s:.1f} s simulated in {result.wall_s:.1f} s wall "
-          f"({speed:.1f}× real time); the drone is {result.truth_miss_m:.2f} m from {goal.id}"
-          + (f"; crash: {result.crash_reason}" if result.crashed else ""), flush=True)
+    say(f"dry run: {result.sim_time_s:.1f} s simulated in {result.wall_s:.1f} s wall "
+        f"({speed:.1f}× real time); the drone is {result.truth_miss_m:.2f} m from {goal.id}"
+        + (f"; crash: {result.crash_reason}" if result.crashed else ""))
     if result.error is not None:
         raise result.error
     if result.truth_miss_m > 0.5:
@@ -410,9 +432,14 @@ def cmd_follow(args) -> int:
         raise UsageError("--detector oracle exists only in the simulator: add --dry-run, or "
                          "use hog or an ONNX person detector")
     model = _obstacle_model(args)
-    if args.dry_run:
-        return _follow_dry_run(args, m, model, heading)
-    return _follow_real(args, m, model, heading)
+    info = {"kind": "follow", "map": str(m.source), "detector": args.detector,
+            "heading": heading, "obstacles": model.name if model else "oracle",
+            "dry_run": args.dry_run, "uri": args.uri, "seed": args.seed if args.dry_run else None,
+            "people": True}
+    with _recording(args, info) as (rec, say):
+        if args.dry_run:
+            return _follow_dry_run(args, m, model, heading, rec, say)
+        return _follow_real(args, m, model, heading, rec, say)
 
 
 def _people_perception(args, heading, focal_px: float):
@@ -423,7 +450,7 @@ def _people_perception(args, heading, focal_px: float):
                             HeadingEstimator(heading) if heading else None, focal_px)
 
 
-def _follow_real(args, m, model, heading) -> int:
+def _follow_real(args, m, model, heading, rec, say) -> int:
     import asyncio
     import math
 
@@ -436,13 +463,13 @@ def _follow_real(args, m, model, heading) -> int:
     focal = (args.width / 2) / math.tan(math.radians(args.fov) / 2)
     people = _people_perception(args, heading, focal)
     start = m.start.xy
-    print(f"following with {args.uri}: {people.name}, obstacles {model.name}, keeping "
-          f"{args.distance:.1f} m for up to {args.duration:.0f} s", flush=True)
+    say(f"following with {args.uri}: {people.name}, obstacles {model.name}, keeping "
+        f"{args.distance:.1f} m for up to {args.duration:.0f} s")
     report = asyncio.run(follow_person(
         Drone(), args.uri, camera, model, people, m, (start[0], start[1], args.facing),
         duration=args.duration, config=FollowConfig(distance=args.distance,
                                                     feed_forward=heading is not None),
-        progress=lambda line: print(line, flush=True)))
+        progress=say, recorder=rec))
     result = {"in_view": report.in_view, "distance_error_m": report.distance_error_m,
               "collisions": None, "flight_s": report.flight_s, "estimated": True}
     if args.json:
@@ -450,7 +477,7 @@ def _follow_real(args, m, model, heading) -> int:
     return 0
 
 
-def _follow_dry_run(args, m, model, heading) -> int:
+def _follow_dry_run(args, m, model, heading, rec, say) -> int:
     from .errors import FlightError
     from .sim.camera import Artefacts
     from .sim.dryrun import dry_run_follow
@@ -468,22 +495,22 @@ def _follow_dry_run(args, m, model, heading) -> int:
         if not m.is_free(walk[1][0], walk[1][1], margin=0.2):
             walk = ([(x0 + 2.2 * math.cos(u), y0 + 2.2 * math.sin(u))] + [tuple(q) for q in p.path[1:]],
                     (x0, y0, math.degrees(u)))
-    print(f"{m.name}: dry run, following a simulated walker (seed {args.seed}); detector "
-          f"{args.detector}, heading {'off' if heading is None else heading}, obstacles "
-          f"{model.name if model else 'oracle'}", flush=True)
+    say(f"{m.name}: dry run, following a simulated walker (seed {args.seed}); detector "
+        f"{args.detector}, heading {'off' if heading is None else heading}, obstacles "
+        f"{model.name if model else 'oracle'}")
     r = dry_run_follow(m, seed=args.seed, walk=walk, distance=args.distance,
                        detector=args.detector, heading_model=heading, model=model,
                        feed_forward=heading is not None and not args.no_feed_forward,
-                       progress=lambda line: print(line, flush=True),
+                       progress=say, recorder=rec,
                        artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
                        realtime=args.realtime, extra_people=not args.alone)
     result = {"in_view": r.in_view, "distance_error_m": r.distance_error_m,
               "collisions": r.collisions, "walk_m": r.walk_m, "sim_time_s": round(r.sim_time_s, 2),
               "wall_s": round(r.wall_s, 2), "seed": args.seed, "map": m.name,
               "error": str(r.error) if r.error else None}
-    print(f"report: person in view {100 * r.in_view:.0f} % of the {r.walk_m:.1f} m walk, mean "
-          f"distance error {r.distance_error_m:.2f} m (truth), collisions {r.collisions}"
-          + (f" ({r.crash_reason})" if r.crash_reason else ""), flush=True)
+    say(f"report: person in view {100 * r.in_view:.0f} % of the {r.walk_m:.1f} m walk, mean "
+        f"distance error {r.distance_error_m:.2f} m (truth), collisions {r.collisions}"
+        + (f" ({r.crash_reason})" if r.crash_reason else ""))
     if args.json:
         print(json.dumps(result))
     if r.error is not None:
@@ -761,6 +788,27 @@ def cmd_camera_check(args) -> int:
     return 0
 
 
+def cmd_recording_show(args) -> int:
+    from .recorder import summary
+
+    s = summary(args.folder)
+    if args.json:
+        print(json.dumps(s))
+        return 0
+    print(f"{s['folder']}: {s['command'] or '?'}")
+    print(f"  outcome: {s['outcome']}" + (f" — {s['error']}" if s["error"] else ""))
+    print(f"  {s['pose_s']:.1f} s of telemetry, {s['airborne_s']:.1f} s in the air; {s['frames']} frames at {s['frames_per_s']:.1f}"
+          f"/s (longest gap {s['frame_gap_max_s'] or 0:.2f} s), video "
+          f"{'video.avi' if s['video'] else 'none'}; {s['setpoints']} setpoint changes"
+          + (f"; {s['people_rows']} person tracks" if s["people_rows"] else ""))
+    if s["nearest_m"] is not None:
+        print(f"  nearest obstacle reading in the air {s['nearest_m']:.2f} m at "
+              f"{s['nearest_at_s']:.1f} s")
+    for t, line in s["events"][-args.last:] if args.last else s["events"]:
+        print(f"  {'' if t is None else f'{t:7.2f} s':>9}  {line}")
+    return 0
+
+
 def cmd_model_check(args) -> int:
     from .perception import checkpoint
 
@@ -992,6 +1040,7 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--timeout", type=_seconds, default=None,
                      help="give up and land after this many seconds of flight "
                           "(default 30 s + 3× the cruise time of the route)")
+    fly.add_argument("--record", metavar="DIR", help=RECORD_HELP)
     fly.set_defaults(func=cmd_fly)
 
     follow = sub.add_parser(
@@ -1045,6 +1094,7 @@ def build_parser() -> argparse.ArgumentParser:
     follow.add_argument("--realtime", action="store_true",
                         help="dry runs: at wall-clock pace instead of simulated time")
     follow.add_argument("--json", action="store_true", help="last line: one JSON object")
+    follow.add_argument("--record", metavar="DIR", help=RECORD_HELP)
     follow.set_defaults(func=cmd_follow)
 
     dataset_sub = _group(sub, "dataset", "make training data in the simulator", "KIND")
@@ -1088,7 +1138,8 @@ def build_parser() -> argparse.ArgumentParser:
                                "test sets that should look like flying")
     dheading.add_argument("--from-video", metavar="FILE",
                           help="instead of rendering: unlabeled per-person sequences from a "
-                               "recording (HOG detector + tracker, 5 frames/s)")
+                               "video file or a `--record` folder (HOG detector + tracker, "
+                               "5 frames/s)")
     dheading.set_defaults(func=cmd_dataset_heading)
     dpeople = _dataset_parser(
         dataset_sub, "people", "frames with every person's box, for the learned detector",
@@ -1305,6 +1356,18 @@ def build_parser() -> argparse.ArgumentParser:
     ecompare.add_argument("b", metavar="RUN_B", help="the second run's --out folder (the change)")
     ecompare.add_argument("--json", action="store_true", help="last line: one JSON object")
     ecompare.set_defaults(func=cmd_eval_compare)
+
+    rec_sub = _group(sub, "recording", "look at a flight kept with --record", "RECCOMMAND")
+    rshow = rec_sub.add_parser(
+        "show", help="sum up a recorded flight",
+        description="The outcome of a flight recorded with `fly/follow --record DIR`, how "
+                    "long it flew, the camera's frame rate and its longest gap, the nearest "
+                    "obstacle reading, and the messages it printed, with their times.")
+    rshow.add_argument("folder", metavar="DIR", help="the folder given to --record")
+    rshow.add_argument("--last", type=_positive_int, default=None, metavar="N",
+                       help="only the last N messages")
+    rshow.add_argument("--json", action="store_true", help="one JSON object")
+    rshow.set_defaults(func=cmd_recording_show)
 
     camera_sub = _group(sub, "camera", "check a camera", "CAMERACOMMAND")
     ccheck = camera_sub.add_parser(

@@ -140,6 +140,7 @@ class Drone:
         self.airborne = False
         self.bad_telemetry = 0  # log packets dropped for non-finite values
         self._hover = HoverSetpoint(0.0)
+        self.setpoints: Latest[HoverSetpoint] = Latest("setpoints")  # each change, for records
         self._changed: asyncio.Event | None = None  # set_hover → the stream sends at once
         self._stream_task: asyncio.Task | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -346,6 +347,7 @@ class Drone:
             raise FlightError(f"take-off did not reach {height:.2f} m (at {pose.z:.2f} m): "
                               f"check the propellers and the battery")
         self._hover = HoverSetpoint(self._loop.time(), 0.0, 0.0, 0.0, height)
+        self.setpoints.publish(self._hover)
         self._changed = asyncio.Event()
         self._stream_task = asyncio.create_task(self._stream(), name="setpoint-stream")
         return pose
@@ -362,8 +364,10 @@ class Drone:
         z = self._hover.z if z is None else z
         old = self._hover
         self._hover = HoverSetpoint(self._loop.time(), vx, vy, yaw_rate, z)
-        if self._changed is not None and (old.vx, old.vy, old.yaw_rate, old.z) != (vx, vy, yaw_rate, z):
-            self._changed.set()
+        if (old.vx, old.vy, old.yaw_rate, old.z) != (vx, vy, yaw_rate, z):
+            self.setpoints.publish(self._hover)
+            if self._changed is not None:
+                self._changed.set()
 
     @property
     def hover(self) -> HoverSetpoint:

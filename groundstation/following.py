@@ -104,7 +104,8 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
                         progress: Callable[[str], None] = print,
                         safety: SafetyConfig = SafetyConfig(), connect_timeout: float = 5.0,
                         explain_crash: Callable[[], str] | None = None,
-                        on_airborne: Callable[[], None] | None = None) -> FollowReport:
+                        on_airborne: Callable[[], None] | None = None,
+                        recorder=None) -> FollowReport:
     """Take off at ``start`` (x, y, heading°), follow the person ``people`` tracks for
     ``duration`` seconds, land. Raises PersonLostError (after landing) when the person stays
     out of sight for the follower's ``land_after_s``."""
@@ -199,6 +200,6 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
         drone, uri, camera, model, m, start, f"({start[0]:.1f}, {start[1]:.1f})", guarded,
         landed, progress=progress, safety=safety, connect_timeout=connect_timeout,
         explain_crash=explain_crash, on_airborne=on_airborne,
-        obstacle_frames=tracked,
+        obstacle_frames=tracked, recorder=recorder, tracks=tracks,
         extra_tasks=[("people", lambda: run_person_perception(camera.frames, people, tracks,
                                                               tracked))])

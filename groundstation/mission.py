@@ -116,7 +116,8 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
                  config: FlightConfig = FlightConfig(), zones: Zones = Zones(),
                  safety: SafetyConfig = SafetyConfig(), connect_timeout: float = 5.0,
                  limit_s: float | None = None, explain_crash: Callable[[], str] | None = None,
-                 on_airborne: Callable[[], None] | None = None) -> FlightReport:
+                 on_airborne: Callable[[], None] | None = None,
+                 recorder=None) -> FlightReport:
     """Connect, check, take off, fly ``route`` and land at its end. Returns the report of a
     flight that landed at the goal; raises a GroundstationError (after landing) otherwise."""
     wall0 = time.monotonic()
@@ -155,7 +156,7 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
                           f"{start.id} ({start.xy[0]:.1f}, {start.xy[1]:.1f})", body, landed,
                           progress=progress, safety=safety, connect_timeout=connect_timeout,
                           explain_crash=explain_crash, on_airborne=on_airborne,
-                          goal=(goal.id, goal.xy))
+                          goal=(goal.id, goal.xy), recorder=recorder)
 
 
 @contextlib.contextmanager
@@ -175,7 +176,8 @@ async def airborne(drone: Drone, uri: str, camera: FrameSource, model: ObstacleM
                    explain_crash: Callable[[], str] | None = None,
                    on_airborne: Callable[[], None] | None = None,
                    goal: tuple[str, tuple[float, float]] | None = None,
-                   extra_tasks=(), obstacle_frames: Latest | None = None):
+                   extra_tasks=(), obstacle_frames: Latest | None = None,
+                   recorder=None, tracks: Latest | None = None):
     """The frame of every flight: connect, pre-flight checks (estimator reset at ``start`` =
     (x, y, heading°)), camera and obstacle perception, arm, take off to the map's cruise
     height; then ``await body(distances, tasks, supervisor, t_takeoff)``, land, and
@@ -183,7 +185,8 @@ async def airborne(drone: Drone, uri: str, camera: FrameSource, model: ObstacleM
     reconnect, stop) before its one-line error is raised; anything else lands the drone.
     ``extra_tasks``: coroutine factories started with perception (their death ends the
     flight like perception's). ``obstacle_frames``: where the obstacle network takes its
-    frames (default the camera's)."""
+    frames (default the camera's). ``recorder``: a FlightRecorder for the flight's streams
+    (with ``tracks``, the people's), from the camera's start to the end."""
     loop = asyncio.get_running_loop()
     sup = Supervisor(safety, m)
     tasks: list[asyncio.Task] = []
@@ -199,6 +202,9 @@ async def airborne(drone: Drone, uri: str, camera: FrameSource, model: ObstacleM
             tasks.append(asyncio.create_task(
                 run_obstacle_perception(obstacle_frames or camera.frames, model, distances),
                 name="perception"))
+            if recorder is not None:
+                recorder.start(camera, drone.telemetry, distances, drone.setpoints, tracks,
+                               progress=progress)
             for name, factory in extra_tasks:
                 tasks.append(asyncio.create_task(factory(), name=name))
             await drone.arm()
@@ -233,6 +239,9 @@ async def airborne(drone: Drone, uri: str, camera: FrameSource, model: ObstacleM
         finally:
             for task in tasks:
                 task.cancel()
+            if recorder is not None:
+                with contextlib.suppress(Exception):
+                    await recorder.stop()
             with contextlib.suppress(Exception):
                 await camera.close()
             with contextlib.suppress(Exception):

@@ -53,9 +53,10 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
             config: FlightConfig = FlightConfig(), zones: Zones = Zones(),
             safety: SafetyConfig = SafetyConfig(), mode: str = "onboard",
             faults: list[Fault] = (), realtime: bool = False,
-            limit_s: float | None = None) -> DryRunResult:
+            limit_s: float | None = None, recorder=None) -> DryRunResult:
     """Fly ``route`` in the simulator. Flight failures are returned in ``error`` (the drone is
-    down by then), not raised, so callers can look at what happened."""
+    down by then), not raised, so callers can look at what happened. ``recorder``: a
+    FlightRecorder (``fly --record``)."""
     import time
     wall0 = time.monotonic()
     start, first = route.legs[0].start, route.legs[0].end
@@ -89,14 +90,15 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
                                        world.clearance(sim.body.x, sim.body.y, sim.body.z))
                 await asyncio.sleep(0.1)
 
-        recorder = asyncio.create_task(record())
+        truth = asyncio.create_task(record())
         try:
             return await fly_to(Drone(mode=mode), uri, cam, model, m, route, progress=progress,
                                 config=config, zones=zones, safety=safety, limit_s=limit_s,
                                 explain_crash=lambda: f"simulator: {sim.crash_reason}"
-                                if sim.crash_reason else "", on_airborne=injector.start)
+                                if sim.crash_reason else "", on_airborne=injector.start,
+                                recorder=recorder)
         finally:
-            recorder.cancel()
+            truth.cancel()
             injector.stop()
 
     report, error = _simulate(flight, sim, uri, realtime)
@@ -169,7 +171,7 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
                    progress: Callable[[str], None] = print, fps: float = 15.0,
                    artefacts: Artefacts = Artefacts(), extra_people: bool = True,
                    realtime: bool = False, start_after: float = 4.0,
-                   mode: str = "onboard") -> FollowRunResult:
+                   mode: str = "onboard", recorder=None) -> FollowRunResult:
     """Follow a simulated person walking ``walk`` ((path, start) from :func:`follow_walk`,
     generated from ``seed`` if None) with the real follow flight. ``detector``: what
     ``perception.people.make_detector`` takes, or "oracle" (the exact boxes);
@@ -224,16 +226,16 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
                         errors.append(abs(math.dist((b.x, b.y), (px, py)) - distance))
                 await asyncio.sleep(0.1)
 
-        recorder = asyncio.create_task(record())
+        truth = asyncio.create_task(record())
         try:
             return await follow_person(
                 Drone(mode=mode), uri, cam, model or OracleDistances(), people, m, start,
                 duration=duration, config=FollowConfig(distance=distance,
                                                        feed_forward=feed_forward),
                 progress=progress, explain_crash=lambda: f"simulator: {sim.crash_reason}"
-                if sim.crash_reason else "")
+                if sim.crash_reason else "", recorder=recorder)
         finally:
-            recorder.cancel()
+            truth.cancel()
 
     report, error = _simulate(flight, sim, uri, realtime)
     return FollowRunResult(report, error, float(np.mean(in_view)) if in_view else 0.0,

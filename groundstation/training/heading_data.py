@@ -285,6 +285,8 @@ def from_video(out: Path, video: str, fps: float = FPS, progress=None, min_track
     found by ``detector`` (HOG by default) and kept apart by the tracker; each track of at
     least ``min_track`` crops becomes one actor. Returns the number of crops written."""
     from ..perception.people import HogDetector, PersonTracker
+    if Path(video).is_dir():  # a flight kept by `fly/follow --record DIR`
+        video = str(Path(video) / "video.avi")
     cap = cv2.VideoCapture(video)
     if not cap.isOpened():
         raise UsageError(f"{video}: OpenCV cannot open this video (missing file or codec)")

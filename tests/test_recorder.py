@@ -1,0 +1,183 @@
+"""The flight recorder (`fly/follow --record DIR`, `recording show`): what a dry run keeps,
+that keeping it changes nothing in the flight, its outcome on failure, and bad folders."""
+import csv
+import json
+
+import cv2
+import pytest
+
+from groundstation import cli, recorder
+from groundstation.errors import FlightError, InterruptedFlight, UsageError
+from groundstation.maps import parse_map
+from groundstation.planner import plan
+from groundstation.recorder import FlightRecorder
+from groundstation.sim.dryrun import dry_run, dry_run_follow
+
+from test_fly import STRAIGHT_WITH_BOX
+
+
+def rows(folder, name):
+    with open(folder / f"{name}.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def times(table):
+    return [float(r["t"]) for r in table]
+
+
+@pytest.fixture(scope="module")
+def box_map():
+    return parse_map(STRAIGHT_WITH_BOX, "box-in-the-way")
+
+
+def test_a_recorded_dry_run_keeps_every_stream_and_flies_as_unrecorded(box_map, tmp_path):
+    plain = dry_run(box_map, plan(box_map, "end"), seed=4, fps=10.0, progress=lambda _: None)
+    folder = tmp_path / "flight"
+    lines = []
+    with FlightRecorder(folder, {"kind": "fly"}) as rec:
+        kept = dry_run(box_map, plan(box_map, "end"), seed=4, fps=10.0, recorder=rec,
+                       progress=rec.tee(lines.append))
+    assert kept.error is None and plain.error is None
+    # Recording adds no timers and no waits: the simulated flight is the same to the bit.
+    assert kept.trajectory == plain.trajectory
+
+    info = json.loads((folder / "info.json").read_text())
+    assert info["outcome"] == "landed" and info["kind"] == "fly"
+    frames = rows(folder, "frames")
+    assert info["frames"] == len(frames) > 50 and info["frames_dropped"] == 0
+    # Frame i of the video is row i, and the dry run's truth rides along.
+    cap = cv2.VideoCapture(str(folder / recorder.VIDEO))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    assert n == len(frames)
+    assert all(r["truth_centre"] != "" for r in frames)
+    assert [int(r["i"]) for r in frames] == list(range(len(frames)))
+    for name in ("frames", "pose", "distances", "setpoints", "status"):
+        t = times(rows(folder, name))
+        assert len(t) > 10 and t == sorted(t), name
+    # The position estimate reaches the goal's x; the setpoints include the cruise.
+    pose = rows(folder, "pose")
+    assert max(float(r["x"]) for r in pose) > 8.5
+    assert max(float(r["vx"]) for r in rows(folder, "setpoints")) >= 0.5
+    events = rows(folder, "events")
+    assert [r["line"] for r in events] == lines and any("landed" in line for line in lines)
+    assert not (folder / "people.csv").exists()  # a fly flight tracks nobody
+
+
+def test_a_recorded_follow_keeps_the_person_tracks(tmp_path):
+    m = parse_map({"name": "hall", "cruise_height": 1.0,
+                   "places": [{"id": "a", "xy": [0, 0]}, {"id": "b", "xy": [14, 0]}],
+                   "corridors": [{"between": ["a", "b"], "width": 3.0}]}, "hall")
+    folder = tmp_path / "follow"
+    with FlightRecorder(folder, {"kind": "follow", "people": True}) as rec:
+        r = dry_run_follow(m, seed=1, walk=([(2.2, 0.0), (9.0, 0.0)], (0.0, 0.0, 0.0)),
+                           detector="oracle", fps=10.0, progress=lambda _: None, recorder=rec)
+    assert r.error is None, r.error
+    tracks = rows(folder, "people")
+    assert len(tracks) > 20 and times(tracks) == sorted(times(tracks))
+    seen = [t for t in tracks if t["seen"] == "1"]
+    assert seen and all(float(t["x1"]) > float(t["x0"]) for t in seen)
+    s = recorder.summary(folder)
+    assert s["outcome"] == "landed" and s["people_rows"] == len(tracks)
+    assert s["airborne_s"] > 5 and s["frames_per_s"] == pytest.approx(10.0, abs=0.5)
+
+
+def test_the_outcome_of_a_failed_or_interrupted_flight_is_kept(tmp_path):
+    with pytest.raises(FlightError):
+        with FlightRecorder(tmp_path / "a", {}) as rec:
+            rec.event("taking off")
+            raise FlightError("crash: the drone hit an obstacle at (4.0, 0.1)")
+    info = json.loads((tmp_path / "a" / "info.json").read_text())
+    assert info["outcome"] == "failed" and info["exit_code"] == 5
+    assert info["error"].startswith("crash: the drone hit")
+    assert [r["line"] for r in rows(tmp_path / "a", "events")] == ["taking off"]
+
+    with pytest.raises(InterruptedFlight):
+        with FlightRecorder(tmp_path / "b", {}):
+            raise InterruptedFlight("interrupted (Ctrl-C): landed at (1.0, 2.0)")
+    assert recorder.summary(tmp_path / "b")["outcome"] == "interrupted"
+
+    # The ground station itself died mid-flight: no outcome, and the summary says so.
+    FlightRecorder(tmp_path / "c", {}).open()
+    assert recorder.summary(tmp_path / "c")["outcome"] == "cut short"
+
+
+def test_a_writer_that_fails_stops_the_recording_not_the_flight(box_map, tmp_path):
+    class FullDisk:
+        def writerow(self, values):
+            raise OSError(28, "No space left on device")
+
+    lines = []
+    with FlightRecorder(tmp_path / "f", {}) as rec:
+        rec._writers["pose"] = FullDisk()
+        result = dry_run(box_map, plan(box_map, "end"), seed=4, fps=5.0, recorder=rec,
+                         progress=lines.append)
+    assert result.error is None and result.truth_miss_m < 0.5
+    warned = [line for line in lines if line.startswith("recorder stopped")]
+    assert warned == ["recorder stopped (writing pose.csv: No space left on device) — the "
+                      "flight goes on unrecorded"]
+    info = json.loads((tmp_path / "f" / "info.json").read_text())
+    assert info["outcome"] == "landed" and "No space left" in info["recorder_failed"]
+
+
+def test_a_folder_in_use_or_not_a_recording_is_refused_in_one_line(tmp_path, capsys):
+    (tmp_path / "used").mkdir()
+    (tmp_path / "used" / "keep.txt").write_text("mine")
+    rc = cli.main(["fly", "--to", "room235", "--dry-run", "--record", str(tmp_path / "used")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "is not empty; name a new folder" in err and len(err.splitlines()) == 1
+    assert sorted(p.name for p in (tmp_path / "used").iterdir()) == ["keep.txt"]
+
+    with pytest.raises(UsageError, match="no info.json — not a folder written by --record"):
+        recorder.load(tmp_path)
+    (tmp_path / "info.json").write_text("{not json")
+    with pytest.raises(UsageError, match="info.json: unreadable"):
+        recorder.load(tmp_path)
+    rc = cli.main(["recording", "show", str(tmp_path / "used")])
+    assert rc == 2 and "not a folder written by --record" in capsys.readouterr().err
+
+
+def test_recording_show_sums_up_a_flight(tmp_path, capsys):
+    folder = tmp_path / "r"
+    rec = FlightRecorder(folder, {"kind": "fly"}).open()
+    for t, z, left in ((0.0, 0.0, 0.2), (1.0, 1.0, 1.5), (2.0, 1.0, 0.6), (3.0, 0.0, 0.1)):
+        rec._row("pose", (t, 0, 0, z, 0, 0, 0))
+        rec._row("distances", (t, left, 2.0, 2.0, "nsidora"))
+    rec._row("events", ("1.000", "taking off to 1.0 m"))
+    rec.finish("landed")
+    assert cli.main(["recording", "show", str(folder)]) == 0
+    out = capsys.readouterr().out
+    assert "outcome: landed" in out and "taking off to 1.0 m" in out
+    # On the floor (z 0) the 0.2 and 0.1 m readings are the floor's edge: the nearest in the
+    # air is the 0.6 m one, at 2 s.
+    assert "nearest obstacle reading in the air 0.60 m at 2.0 s" in out
+    assert cli.main(["recording", "show", str(folder), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["airborne_s"] == 1.0 and s["nearest_m"] == 0.6
+
+
+def test_a_multiranger_decks_ranges_are_kept_with_their_stamps(tmp_path):
+    import asyncio
+
+    from groundstation.channels import Latest
+    from groundstation.drone import Telemetry
+    from groundstation.types import Ranges
+
+    class NoCamera:
+        frames = Latest("frames")
+
+    async def flight(rec):
+        tm = Telemetry()
+        rec.start(NoCamera(), tm)
+        await asyncio.sleep(0)
+        for k, front in enumerate((1.25, None, 0.4)):
+            tm.ranges_channel.publish(Ranges(0.1 * k, front, 2.0, None, 0.8, None, k))
+            await asyncio.sleep(0)
+        await rec.stop()
+
+    with FlightRecorder(tmp_path / "m", {}) as rec:
+        asyncio.run(flight(rec))
+    got = [(r["t"], r["front"], r["left"], r["right"]) for r in rows(tmp_path / "m", "ranges")]
+    assert got == [("0.0000", "1.250", "", "0.800"), ("0.1000", "", "", "0.800"),
+                   ("0.2000", "0.400", "", "0.800")]
