@@ -384,6 +384,7 @@ def _fly_dry_run(args, m, route, goal, model, rec, say) -> int:
     say(f"dry run: simulated Crazyflie (seed {args.seed}) under cflib, MuJoCo world from "
         f"{m.source}, perception: {seen}")
     result = dry_run(m, route, seed=args.seed, model=model, progress=say, recorder=rec,
+                     multiranger=args.multiranger,
                      camera=CameraSpec(hfov_deg=args.fov),
                      artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
                      config=_flight_config(args, cruise=args.speed), realtime=args.realtime,
@@ -526,9 +527,17 @@ def cmd_dataset_depth(args) -> int:
 
     from tqdm import tqdm
 
-    from .training.depth_data import generate, read_rows
+    from .training.depth_data import from_recordings, generate, read_rows
 
     out = Path(args.out)
+    if args.from_recording:
+        with tqdm(unit="frame", desc="converting", disable=args.quiet) as bar:
+            n = from_recordings(out, args.from_recording, progress=bar.update)
+        left_out = json.loads((out / "info.json").read_text())["unlabeled_frames_left_out"]
+        print(f"{out}: {n} frames with window labels from {len(args.from_recording)} "
+              f"recording(s) (labels.csv, frames/; unknown windows left empty; {left_out} "
+              f"frames without any label left out)")
+        return 0
     have = len(read_rows(out)) if (out / "labels.csv").exists() else 0
     if have >= args.frames:
         print(f"{out}: already has {have} frames")
@@ -1041,6 +1050,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="give up and land after this many seconds of flight "
                           "(default 30 s + 3× the cruise time of the route)")
     fly.add_argument("--record", metavar="DIR", help=RECORD_HELP)
+    fly.add_argument("--multiranger", action="store_true",
+                     help="dry runs: the simulated drone carries a Multi-ranger deck (its five "
+                          "ranges are logged, and kept by --record: the centre window's label "
+                          "for `dataset depth --from-recording`)")
     fly.set_defaults(func=cmd_fly)
 
     follow = sub.add_parser(
@@ -1116,6 +1129,10 @@ def build_parser() -> argparse.ArgumentParser:
     ddepth.add_argument("--facing-people", type=_number(0.0, 1.0), default=0.0, metavar="P",
                         help="fraction of flights that start 0.1-1.4 m from a person, who "
                              "may be anywhere across the view (0)")
+    ddepth.add_argument("--from-recording", nargs="+", metavar="DIR",
+                        help="instead of rendering: the frames of flights kept with "
+                             "`fly/follow --record`, labelled by the simulator (dry runs) or "
+                             "by a Multi-ranger's front range (the centre window only)")
     ddepth.set_defaults(func=cmd_dataset_depth)
     dheading = _dataset_parser(
         dataset_sub, "heading", "person crops with their walking direction",

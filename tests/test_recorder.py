@@ -4,6 +4,7 @@ import csv
 import json
 
 import cv2
+import numpy as np
 import pytest
 
 from groundstation import cli, recorder
@@ -30,13 +31,21 @@ def box_map():
     return parse_map(STRAIGHT_WITH_BOX, "box-in-the-way")
 
 
-def test_a_recorded_dry_run_keeps_every_stream_and_flies_as_unrecorded(box_map, tmp_path):
-    plain = dry_run(box_map, plan(box_map, "end"), seed=4, fps=10.0, progress=lambda _: None)
-    folder = tmp_path / "flight"
+@pytest.fixture(scope="module")
+def recorded(box_map, tmp_path_factory):
+    """A dry run past the box, with a Multi-ranger, recorded: (folder, result, lines)."""
+    folder = tmp_path_factory.mktemp("rec") / "flight"
     lines = []
-    with FlightRecorder(folder, {"kind": "fly"}) as rec:
+    with FlightRecorder(folder, {"kind": "fly", "map": "box-in-the-way.yaml"}) as rec:
         kept = dry_run(box_map, plan(box_map, "end"), seed=4, fps=10.0, recorder=rec,
-                       progress=rec.tee(lines.append))
+                       progress=rec.tee(lines.append), multiranger=True)
+    return folder, kept, lines
+
+
+def test_a_recorded_dry_run_keeps_every_stream_and_flies_as_unrecorded(box_map, recorded):
+    folder, kept, lines = recorded
+    plain = dry_run(box_map, plan(box_map, "end"), seed=4, fps=10.0, progress=lambda _: None,
+                    multiranger=True)
     assert kept.error is None and plain.error is None
     # Recording adds no timers and no waits: the simulated flight is the same to the bit.
     assert kept.trajectory == plain.trajectory
@@ -53,7 +62,7 @@ def test_a_recorded_dry_run_keeps_every_stream_and_flies_as_unrecorded(box_map, 
     assert n == len(frames)
     assert all(r["truth_centre"] != "" for r in frames)
     assert [int(r["i"]) for r in frames] == list(range(len(frames)))
-    for name in ("frames", "pose", "distances", "setpoints", "status"):
+    for name in ("frames", "pose", "distances", "setpoints", "status", "ranges"):
         t = times(rows(folder, name))
         assert len(t) > 10 and t == sorted(t), name
     # The position estimate reaches the goal's x; the setpoints include the cruise.
@@ -181,3 +190,93 @@ def test_a_multiranger_decks_ranges_are_kept_with_their_stamps(tmp_path):
     got = [(r["t"], r["front"], r["left"], r["right"]) for r in rows(tmp_path / "m", "ranges")]
     assert got == [("0.0000", "1.250", "", "0.800"), ("0.1000", "", "", "0.800"),
                    ("0.2000", "0.400", "", "0.800")]
+
+
+def test_recorded_flights_become_a_depth_set(recorded, tmp_path):
+    from groundstation.training.depth_data import FRONT_WITHIN_S, DepthFrames, from_recordings
+    folder = recorded[0]
+    # A dry run's frames carry the simulator's exact labels.
+    n = from_recordings(tmp_path / "sim", [folder])
+    frames, table = DepthFrames(tmp_path / "sim"), rows(folder, "frames")
+    assert n == len(frames) == len(table)
+    assert frames.labels[:, 1] == pytest.approx([float(r["truth_centre"]) for r in table],
+                                                abs=1e-3)
+    assert [r.seq for r in frames.rows] == [int(r["i"]) for r in table]
+    t0 = float(table[0]["t"])  # cut into 10 s flights, so that one recording has a validation split
+    assert [r.flight for r in frames.rows] == [int((float(r["t"]) - t0) // 10) for r in table]
+    assert len(DepthFrames(tmp_path / "sim", "val")) > 0
+    assert frames.image(0).shape == (160, 256, 3)
+    pose = rows(folder, "pose")
+    last = frames.rows[-1]
+    assert last.x == pytest.approx(float(pose[-1]["x"]), abs=0.05) and last.map == "box-in-the-way"
+
+    # A real flight has no truth: its Multi-ranger's front range labels the centre window,
+    # the sides stay unknown, and frames with no range near them are left out.
+    real = tmp_path / "real"
+    real.mkdir()
+    for f in folder.iterdir():
+        (real / f.name).write_bytes(f.read_bytes())
+    with open(real / "frames.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(recorder.STREAMS["frames"])
+        w.writerows([(r["i"], r["t"], r["seq"], "", "", "") for r in table])
+    ranges = [(float(r["t"]), r["front"]) for r in rows(folder, "ranges")]
+    expect = []
+    for r in table:
+        t = float(r["t"])
+        near = min(ranges, key=lambda q: abs(q[0] - t))
+        if abs(near[0] - t) <= FRONT_WITHIN_S and near[1]:
+            expect.append(float(near[1]))
+    assert 20 < len(expect) < len(table)  # out of range (> 4 m) early on: no label there
+    from_recordings(tmp_path / "from-real", [folder, real])  # two recordings, flights apart
+    got = DepthFrames(tmp_path / "from-real")
+    assert len({r.flight for r in got.rows[:n]} & {r.flight for r in got.rows[n:]}) == 0
+    got.labels = got.labels[n:]
+    assert got.labels[:, 1] == pytest.approx(expect, abs=1e-3)
+    assert np.isnan(got.labels[:, [0, 2]]).all()
+    info = json.loads((tmp_path / "from-real" / "info.json").read_text())
+    assert info["unlabeled_frames_left_out"] == len(table) - len(expect)
+
+    (tmp_path / "blind").mkdir()
+    with pytest.raises(UsageError, match="has a label: a dry run's frames carry the simulator's"):
+        from_recordings(tmp_path / "blind", [real] if not expect else [_no_ranges(real)])
+    assert list((tmp_path / "blind").iterdir()) == []  # nothing left half-written
+    with pytest.raises(UsageError, match="not an empty folder"):
+        from_recordings(tmp_path / "sim", [folder])
+    (tmp_path / "novideo").mkdir()
+    (tmp_path / "novideo" / "info.json").write_text((folder / "info.json").read_text())
+    with pytest.raises(UsageError, match="no video.avi"):
+        from_recordings(tmp_path / "new", [tmp_path / "novideo"])
+    assert not (tmp_path / "new").exists()  # refused before anything was written
+
+
+def _no_ranges(folder):
+    with open(folder / "ranges.csv", "w") as fh:
+        fh.write(",".join(recorder.STREAMS["ranges"]) + "\n")
+    return folder
+
+
+def test_windows_without_a_label_count_nowhere():
+    import torch
+
+    from groundstation.perception.discretization import Discretization
+    from groundstation.perception.nsidora import ordinal_loss
+    from groundstation.training.depth_metrics import evaluate_predictions
+    disc = Discretization("nsid")
+    rng = np.random.default_rng(0)
+    logits = torch.from_numpy(rng.normal(size=(4, 3, disc.K - 1)).astype(np.float32))
+    y = np.array([[0.4, 1.0, np.nan], [np.nan, 2.5, np.nan], [3.0, 0.7, 1.2],
+                  [np.nan, np.nan, 0.3]], np.float32)
+    known = torch.from_numpy(np.isfinite(y))
+    loss = [ordinal_loss(logits, torch.from_numpy(disc.targets(np.nan_to_num(y, nan=fill))),
+                         known) for fill in (0.3, 9.0)]
+    assert float(loss[0]) == pytest.approx(float(loss[1]))  # what stands in for NaN: nothing
+    per = torch.nn.functional.binary_cross_entropy_with_logits(
+        logits, torch.from_numpy(disc.targets(np.nan_to_num(y, nan=1.0))), reduction="none")
+    assert float(loss[0]) == pytest.approx(float(per.sum(-1)[known].mean()), rel=1e-6)
+
+    pred = np.array([[0.3, 1.0, 0.2], [5.0, 2.6, 0.2], [3.1, 0.7, 1.2], [9.0, 9.0, 0.35]])
+    full = evaluate_predictions(pred[np.isfinite(y)], y[np.isfinite(y)], disc)
+    masked = evaluate_predictions(pred, y, disc)
+    assert masked["windows"] == 7 and masked["danger_f1"] == full["danger_f1"] == 1.0
+    assert masked["decision_rmse_m"] == pytest.approx(full["decision_rmse_m"])

@@ -106,11 +106,14 @@ class NSIDORNet(nn.Module):
                             for h, (c0, c1) in zip(self.heads, WINDOWS)], dim=1)
 
 
-def ordinal_loss(logits: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+def ordinal_loss(logits: torch.Tensor, targets: torch.Tensor,
+                 known: torch.Tensor | None = None) -> torch.Tensor:
     """Eq. 11–12: binary cross-entropy summed over the thresholds, averaged over the three
-    windows (and the batch)."""
-    bce = F.binary_cross_entropy_with_logits(logits, targets, reduction="none")
-    return bce.sum(-1).mean()
+    windows (and the batch); ``known`` (batch × 3, bool): only the windows with a label."""
+    per_window = F.binary_cross_entropy_with_logits(logits, targets, reduction="none").sum(-1)
+    if known is None:
+        return per_window.mean()
+    return (per_window * known).sum() / known.sum().clamp(min=1)
 
 
 class TwoStreamNet(nn.Module):

@@ -53,10 +53,12 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
             config: FlightConfig = FlightConfig(), zones: Zones = Zones(),
             safety: SafetyConfig = SafetyConfig(), mode: str = "onboard",
             faults: list[Fault] = (), realtime: bool = False,
-            limit_s: float | None = None, recorder=None) -> DryRunResult:
+            limit_s: float | None = None, recorder=None,
+            multiranger: bool = False) -> DryRunResult:
     """Fly ``route`` in the simulator. Flight failures are returned in ``error`` (the drone is
     down by then), not raised, so callers can look at what happened. ``recorder``: a
-    FlightRecorder (``fly --record``)."""
+    FlightRecorder (``fly --record``); ``multiranger``: the drone carries that deck (its ranges
+    are logged, and recorded)."""
     import time
     wall0 = time.monotonic()
     start, first = route.legs[0].start, route.legs[0].end
@@ -64,7 +66,7 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
     world = MapWorld(m, seed, obstacles=obstacles, people=people, camera=camera)
     world.drone_starts_at(start.xy[0], start.xy[1])
     sim = SimCrazyflie(seed, start=(start.xy[0], start.xy[1], 0.0, heading), world=world,
-                       name=f"dry-run-{seed}")
+                       name=f"dry-run-{seed}", multiranger=multiranger)
     uri = register(sim, f"dry-run-{seed}")
     cam = SimCamera(world, sim, fps=fps, artefacts=artefacts, seed=seed)
     model = model or OracleDistances()

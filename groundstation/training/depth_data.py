@@ -9,10 +9,14 @@ On disk (a user's own recordings can be written the same way)::
     DIR/info.json                  how the set was made (command, maps, seed, counts)
 
 ``left, centre, right`` are metres to the nearest surface along horizontal rays through each
-window's pixel columns, at the camera's height and 3 cm above and below the drone's centre
+window's pixel columns (empty: not known — training and scoring leave that window out), at the camera's height and 3 cm above and below the drone's centre
 (``MapWorld.window_distances``: what the drone's body would meet; sets made before
 2026-12-18's twenty-first session have the camera's row only). Rows with the same ``flight`` are
 consecutive frames of one flight at ``seq`` order (the two-stream model needs the previous one).
+
+:func:`from_recordings` writes flights kept with ``fly/follow --record`` in this format: a dry
+run's frames with the simulator's exact labels, a real flight's with its Multi-ranger's front
+range as the centre window's label (the side windows unknown).
 """
 from __future__ import annotations
 
@@ -20,6 +24,7 @@ import csv
 import json
 import math
 import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -259,12 +264,98 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
     return done
 
 
+def _label(text: str) -> float:
+    """A window's label: metres, or NaN where it is not known (an empty field)."""
+    return float(text) if text.strip() else math.nan
+
+
 def read_rows(data: Path) -> list[Row]:
     from . import read_labels
     return read_labels(data, "depth", FIELDS, lambda r: Row(
         r["frame"], int(r["flight"]), int(r["seq"]), float(r["t"]), r["map"],
         int(r["world_seed"]), float(r["x"]), float(r["y"]), float(r["z"]), float(r["yaw"]),
-        float(r["left"]), float(r["centre"]), float(r["right"])))
+        _label(r["left"]), _label(r["centre"]), _label(r["right"])))
+
+
+FRONT_WITHIN_S = 0.06  # a Multi-ranger range labels a frame this near it in time (20 Hz log)
+RECORDED_FLIGHT_S = 10.0  # a recording is cut into flights this long: every 10th validates
+
+
+def from_recordings(out: Path, recordings, progress=None) -> int:
+    """Frames of flights recorded with ``--record`` (folders, in order) as a depth set in
+    ``out`` (a new or empty folder): each recording cut into flights of 10 s (so that one
+    recording has a validation split: every 10th flight), each frame with the window
+    labels it has — the simulator's exact ones (dry runs), else the Multi-ranger's front range
+    as the centre's (its ToF cone, ~27°, is narrower than the centre window's 45°: a stand-in,
+    not the same label) — and the position estimate at the frame's time. Frames with no label
+    are left out; recordings with none at all are an error. Returns the frames written."""
+    from .. import recorder
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise UsageError(f"--out {out}: not an empty folder; name a new one")
+    loaded = [(Path(r), recorder.load(r)) for r in recordings]  # every folder checked first
+    for path, rec in loaded:
+        if not (path / recorder.VIDEO).exists():
+            raise UsageError(f"{path}: no {recorder.VIDEO}; the recording kept no frames")
+    made = not out.exists()
+    (out / "frames").mkdir(parents=True)
+    done, skipped = 0, 0
+    with (out / "labels.csv").open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(FIELDS)
+        for n, (path, rec) in enumerate(loaded):
+            pose = np.array([[float(r[k]) for k in ("t", "x", "y", "z", "yaw")]
+                             for r in rec["pose"]]) if rec["pose"] else np.zeros((0, 5))
+            if len(pose):
+                pose[:, 4] = np.degrees(np.unwrap(np.radians(pose[:, 4])))
+            front = np.array([(float(r["t"]), float(r["front"]) if r["front"] else math.nan)
+                              for r in rec["ranges"]]).reshape(-1, 2)
+            info = rec["info"]
+            cap = cv2.VideoCapture(str(path / recorder.VIDEO))
+            t_first = float(rec["frames"][0]["t"]) if rec["frames"] else 0.0
+            for row in rec["frames"]:
+                ok, image = cap.read()
+                if not ok:
+                    break  # a recording cut short: its video may end before its table
+                t = float(row["t"])
+                labels = [_label(row.get(f"truth_{w}", "")) for w in ("left", "centre", "right")]
+                if all(map(math.isnan, labels)) and len(front):
+                    j = int(np.argmin(np.abs(front[:, 0] - t)))
+                    if abs(front[j, 0] - t) <= FRONT_WITHIN_S:
+                        labels[1] = front[j, 1]
+                if all(map(math.isnan, labels)):
+                    skipped += 1
+                    continue
+                x, y, z, yaw = (float(np.interp(t, pose[:, 0], pose[:, c])) if len(pose)
+                                else 0.0 for c in range(1, 5))
+                if image.shape[:2] != (160, 256):
+                    image = cv2.resize(image, (256, 160), interpolation=cv2.INTER_AREA)
+                name = f"{done:06d}.jpg"
+                cv2.imwrite(str(out / "frames" / name), image, [cv2.IMWRITE_JPEG_QUALITY, 92])
+                flight = n * 1000 + int((t - t_first) // RECORDED_FLIGHT_S)
+                writer.writerow([name, flight, int(row["i"]), f"{t:.3f}",
+                                 Path(str(info.get("map") or "recording")).stem,
+                                 info.get("seed") if info.get("seed") is not None else -1,
+                                 f"{x:.3f}", f"{y:.3f}", f"{z:.3f}", f"{yaw:.2f}",
+                                 *("" if math.isnan(v) else f"{min(v, 99):.3f}" for v in labels)])
+                done += 1
+                if progress:
+                    progress(1)
+            cap.release()
+    if not done:
+        if made:
+            shutil.rmtree(out)
+        else:
+            shutil.rmtree(out / "frames")
+            (out / "labels.csv").unlink()
+        raise UsageError(f"no frame of {', '.join(str(p) for p, _ in loaded)} has a label: a "
+                         f"dry run's frames carry the simulator's, a real flight needs a "
+                         f"Multi-ranger deck in range (its front range labels the centre)")
+    (out / "info.json").write_text(json.dumps({
+        "frames": done, "recordings": [str(p) for p, _ in loaded], "fields": FIELDS,
+        "unlabeled_frames_left_out": skipped,
+        "labels": "the simulator's (dry runs); a Multi-ranger's front range as the centre's"},
+        indent=1))
+    return done
 
 
 class DepthFrames:

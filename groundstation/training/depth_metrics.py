@@ -30,8 +30,11 @@ def _rmse(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def evaluate_predictions(pred: np.ndarray, true: np.ndarray, disc: Discretization) -> dict:
-    pred = np.clip(np.asarray(pred, dtype=float).ravel(), disc.D0, disc.DK)
-    true = np.clip(np.asarray(true, dtype=float).ravel(), disc.D0, disc.DK)
+    """Windows whose true distance is unknown (NaN) are left out."""
+    pred, true = np.asarray(pred, dtype=float).ravel(), np.asarray(true, dtype=float).ravel()
+    known = np.isfinite(true)
+    pred = np.clip(pred[known], disc.D0, disc.DK)
+    true = np.clip(true[known], disc.D0, disc.DK)
     danger = _detection(pred < disc.d_low, true < disc.d_low)
     safe = _detection(pred >= disc.d_high, true >= disc.d_high)
     decision = (true >= disc.d_low) & (true < disc.d_high)

@@ -6,6 +6,8 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from ..errors import UsageError
 from ..perception import checkpoint
 from ..perception.nsidora import FrameDistances, discretization_of
 from .depth_data import DepthFrames, generate
@@ -25,6 +27,8 @@ def run(args) -> dict:
         generate(tmp, [args.map], args.frames, args.seed)
         data = [tmp]
     frames = DepthFrames(data, "all")
+    if not len(frames) or not np.isfinite(frames.labels).any():
+        raise UsageError(f"{data}: no frame with a label to score")
     net = FrameDistances(model, config, getattr(args, "backend", "auto"), 1, args.decoder)
     decoder = net.decoder
     preds = np.empty((len(frames), 3), np.float32)
@@ -42,7 +46,7 @@ def run(args) -> dict:
         plot_per_class(result["per_class_rmse_m"], args.plot,
                        f"{Path(args.model).name}: per-class RMSE ({disc.strategy}, {decoder})")
     d, s = result["danger"], result["safe"]
-    print(f"{args.model} on {len(frames)} frames ({len(frames) * 3} windows):", file=sys.stderr)
+    print(f"{args.model} on {len(frames)} frames ({result['windows']} windows with a label):", file=sys.stderr)
     print(f"  danger area: accuracy {d['accuracy']:.3f}  precision {d['precision']:.3f}  "
           f"recall {d['recall']:.3f}  F1 {d['f1']:.3f}  ({d['support']} windows)")
     print(f"  safe area:   accuracy {s['accuracy']:.3f}  precision {s['precision']:.3f}  "

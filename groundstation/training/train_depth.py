@@ -148,15 +148,20 @@ def train(args) -> dict:
                        file=sys.stderr)
         for step, batch in enumerate(loader):
             y = batch[-1]
+            known = torch.isfinite(y)  # a recording's side windows may have no label
+            y = torch.where(known, y, torch.ones_like(y))
             with torch.autocast(device, dtype=torch.bfloat16, enabled=args.bf16):
                 if kind == "two-stream":
                     out_ = net(batch[0].contiguous(memory_format=torch.channels_last),
                                batch[1].contiguous(memory_format=torch.channels_last)).float()
-                    loss = torch.nn.functional.smooth_l1_loss(
-                        out_, torch.log(y.clamp(disc.D0, disc.DK) + disc.delta))
+                    err = torch.nn.functional.smooth_l1_loss(
+                        out_, torch.log(y.clamp(disc.D0, disc.DK) + disc.delta),
+                        reduction="none")
+                    loss = (err * known).sum() / known.sum().clamp(min=1)
                 else:
                     logits = net(batch[0].contiguous(memory_format=torch.channels_last)).float()
-                    loss = ordinal_loss(logits, torch.from_numpy(disc.targets(y.numpy())))
+                    loss = ordinal_loss(logits, torch.from_numpy(disc.targets(y.numpy())),
+                                        known)
             for group in opt.param_groups:
                 group["lr"] = lr_at(epoch * per_epoch + step)
             opt.zero_grad(set_to_none=True)
