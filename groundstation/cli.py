@@ -532,7 +532,8 @@ def cmd_dataset_depth(args) -> int:
     out = Path(args.out)
     if args.from_recording:
         with tqdm(unit="frame", desc="converting", disable=args.quiet) as bar:
-            n = from_recordings(out, args.from_recording, progress=bar.update)
+            n = from_recordings(out, args.from_recording, progress=bar.update,
+                                every=args.every)
         left_out = json.loads((out / "info.json").read_text())["unlabeled_frames_left_out"]
         print(f"{out}: {n} frames with window labels from {len(args.from_recording)} "
               f"recording(s) (labels.csv, frames/; unknown windows left empty; {left_out} "
@@ -723,6 +724,9 @@ def cmd_eval_missions(args) -> int:
         make_detector(args.detector)  # a missing or bad detector fails here, not in a worker
     people = f" + {args.detector}" if fused else ""
     nobody = ", nobody walking" if args.no_walkers else ""
+    if args.record:
+        from .recorder import new_folder
+        new_folder(args.record, "each mission gets one inside it")
     if args.only and max(args.only) > args.n:
         raise UsageError(f"--only {max(args.only)}: there are only {args.n} missions (--n); "
                          f"give numbers from 1 to {args.n}")
@@ -737,7 +741,7 @@ def cmd_eval_missions(args) -> int:
     result = evaluate(args.maps, args.n, args.seed, perception, args.jobs, args.out,
                       progress=lambda line: print(line, flush=True), detector=args.detector,
                       config=_flight_config(args), walkers=not args.no_walkers,
-                      only=args.only)
+                      only=args.only, record=args.record)
     causes = ", ".join(f"{k} {v}" for k, v in result["failures"].items()) or "none"
     print(f"success {result['successes']}/{result['missions']} "
           f"({100 * result['success_rate']:.0f} %), collisions {result['collisions']}, "
@@ -1133,6 +1137,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="instead of rendering: the frames of flights kept with "
                              "`fly/follow --record`, labelled by the simulator (dry runs) or "
                              "by a Multi-ranger's front range (the centre window only)")
+    ddepth.add_argument("--every", type=_positive_int, default=1, metavar="N",
+                        help="with --from-recording: keep every N-th frame (1: all)")
     ddepth.set_defaults(func=cmd_dataset_depth)
     dheading = _dataset_parser(
         dataset_sub, "heading", "person crops with their walking direction",
@@ -1358,6 +1364,11 @@ def build_parser() -> argparse.ArgumentParser:
     emissions.add_argument("--out", metavar="DIR",
                            help="write missions.jsonl, a log per mission, a PNG per failure "
                                 "(each as its mission ends: a stopped run keeps them)")
+    emissions.add_argument("--record", metavar="DIR",
+                           help="keep each mission's flight in DIR/mission-NNN/ as `fly "
+                                "--record` does (video, streams, outcome): for `recording show`, "
+                                "or `dataset depth --from-recording` (frames the drone met "
+                                "on its own flights, with the simulator's labels)")
     emissions.add_argument("--json", action="store_true", help="last line: one JSON object")
     emissions.set_defaults(func=cmd_eval_missions)
 

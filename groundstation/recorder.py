@@ -93,10 +93,7 @@ class FlightRecorder:
 
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> "FlightRecorder":
-        f = self.folder
-        if f.exists() and (not f.is_dir() or any(f.iterdir())):
-            raise UsageError(f"--record {f}: {'is a file' if not f.is_dir() else 'is not empty'}"
-                             f"; name a new folder (one per flight)")
+        f = new_folder(self.folder, "one per flight")
         try:
             f.mkdir(parents=True, exist_ok=True)
             for name, fields in STREAMS.items():
@@ -288,6 +285,15 @@ class FlightRecorder:
             with contextlib.suppress(Exception):
                 fh.close()
         self._files, self._writers = {}, {}
+
+
+def new_folder(folder, why: str) -> Path:
+    """``--record DIR`` as a new or empty folder, else a one-line error."""
+    f = Path(folder)
+    if f.exists() and (not f.is_dir() or any(f.iterdir())):
+        raise UsageError(f"--record {f}: {'is a file' if not f.is_dir() else 'is not empty'}"
+                         f"; name a new folder ({why})")
+    return f
 
 
 @contextlib.contextmanager

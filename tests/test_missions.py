@@ -38,13 +38,18 @@ def test_missions_are_seeded_and_leave_a_gap_beside_every_box():
 def test_two_short_missions_fly_end_to_end(tmp_path):
     lines = []
     result = evaluate(["maps/lab.yaml"], 2, 3, "oracle", jobs=1, out=tmp_path,
-                      progress=lines.append, max_route_m=7.0)
+                      progress=lines.append, max_route_m=7.0, record=tmp_path / "rec")
     assert result["missions"] == 2 and len(lines) == 2
     assert result["success_rate"] == 1.0 and result["collisions"] == 0, lines
     assert 0.9 < result["path_over_route"] < 1.5 and result["min_clearance_m"] > 0.1
     rows = [json.loads(line) for line in (tmp_path / "missions.jsonl").read_text().splitlines()]
     assert [r["success"] for r in rows] == [True, True] and len(rows[0]["trajectory"]) > 20
     assert "leg 1/" in (tmp_path / "mission-000.log").read_text()
+    # --record: each mission's black box, with its mission and outcome
+    for k, row in enumerate(rows, 1):
+        info = json.loads((tmp_path / "rec" / f"mission-{k:03d}" / "info.json").read_text())
+        assert info["outcome"] == "landed" and info["mission"]["goal"] == row["mission"]["goal"]
+        assert (tmp_path / "rec" / f"mission-{k:03d}" / "video.avi").stat().st_size > 10_000
 
 
 def test_failures_are_counted_by_cause_and_drawn(tmp_path):

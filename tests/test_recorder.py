@@ -197,16 +197,21 @@ def test_recorded_flights_become_a_depth_set(recorded, tmp_path):
     folder = recorded[0]
     # A dry run's frames carry the simulator's exact labels.
     n = from_recordings(tmp_path / "sim", [folder])
-    frames, table = DepthFrames(tmp_path / "sim"), rows(folder, "frames")
-    assert n == len(frames) == len(table)
-    assert frames.labels[:, 1] == pytest.approx([float(r["truth_centre"]) for r in table],
+    frames, every = DepthFrames(tmp_path / "sim"), rows(folder, "frames")
+    # Frames on the floor (before take-off, after landing) are left out: flown in the air only.
+    pose = rows(folder, "pose")
+    z = {float(r["t"]): float(r["z"]) for r in pose}
+    up = [r for r in every if np.interp(float(r["t"]), list(z), list(z.values())) > 0.3]
+    info = json.loads((tmp_path / "sim" / "info.json").read_text())
+    assert n == len(frames) == len(up) and info["floor_frames_left_out"] == len(every) - n > 20
+    assert all(r.z > 0.3 for r in frames.rows)
+    assert frames.labels[:, 1] == pytest.approx([float(r["truth_centre"]) for r in up],
                                                 abs=1e-3)
-    assert [r.seq for r in frames.rows] == [int(r["i"]) for r in table]
-    t0 = float(table[0]["t"])  # cut into 10 s flights, so that one recording has a validation split
-    assert [r.flight for r in frames.rows] == [int((float(r["t"]) - t0) // 10) for r in table]
+    assert [r.seq for r in frames.rows] == [int(r["i"]) for r in up]
+    t0 = float(every[0]["t"])  # cut into 10 s flights, so that one recording has a validation split
+    assert [r.flight for r in frames.rows] == [int((float(r["t"]) - t0) // 10) for r in up]
     assert len(DepthFrames(tmp_path / "sim", "val")) > 0
     assert frames.image(0).shape == (160, 256, 3)
-    pose = rows(folder, "pose")
     last = frames.rows[-1]
     assert last.x == pytest.approx(float(pose[-1]["x"]), abs=0.05) and last.map == "box-in-the-way"
 
@@ -219,9 +224,9 @@ def test_recorded_flights_become_a_depth_set(recorded, tmp_path):
     with open(real / "frames.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(recorder.STREAMS["frames"])
-        w.writerows([(r["i"], r["t"], r["seq"], "", "", "") for r in table])
+        w.writerows([(r["i"], r["t"], r["seq"], "", "", "") for r in every])
     ranges = [(float(r["t"]), r["front"]) for r in rows(folder, "ranges")]
-    expect = []
+    expect, table = [], up
     for r in table:
         t = float(r["t"])
         near = min(ranges, key=lambda q: abs(q[0] - t))
@@ -236,6 +241,8 @@ def test_recorded_flights_become_a_depth_set(recorded, tmp_path):
     assert np.isnan(got.labels[:, [0, 2]]).all()
     info = json.loads((tmp_path / "from-real" / "info.json").read_text())
     assert info["unlabeled_frames_left_out"] == len(table) - len(expect)
+    assert from_recordings(tmp_path / "thin", [folder], every=3) == len(
+        [r for r in up if int(r["i"]) % 3 == 0])
 
     (tmp_path / "blind").mkdir()
     with pytest.raises(UsageError, match="has a label: a dry run's frames carry the simulator's"):

@@ -98,12 +98,14 @@ def make_missions(maps: list[str], n: int, seed: int, min_route_m: float = 3.0,
 # ---------------------------------------------------------------------- flying one
 _MODEL = None
 _CONFIG = None  # the FlightConfig every mission flies with (`fly`'s options: --no-closing …)
+_RECORD = None  # `--record DIR`: each mission's flight kept in DIR/mission-NNN/
 
 
-def _init_worker(perception: str, detector: str = "people", config=None) -> None:
-    global _MODEL, _CONFIG
+def _init_worker(perception: str, detector: str = "people", config=None,
+                 record: str | None = None) -> None:
+    global _MODEL, _CONFIG, _RECORD
     os.environ.setdefault("MUJOCO_GL", "egl")
-    _MODEL, _CONFIG = _load_model(perception, detector), config
+    _MODEL, _CONFIG, _RECORD = _load_model(perception, detector), config, record
 
 
 def _load_model(perception: str, detector: str = "people"):
@@ -127,12 +129,20 @@ def fly(mission: Mission, model=None) -> Outcome:
     m = load_map(mission.map)
     route = plan(m, mission.goal, mission.start)
     log: list[str] = []
+    rec = None
+    if _RECORD:
+        from ..recorder import FlightRecorder
+        rec = FlightRecorder(Path(_RECORD) / f"mission-{mission.index + 1:03d}", {
+            "kind": "mission", "map": mission.map, "route": [p.id for p in route.places],
+            "dry_run": True, "seed": mission.world_seed, "mission": asdict(mission)}).open()
     r = dry_run(m, route, seed=mission.world_seed, model=model if model is not None else _MODEL,
                 obstacles=[Obstacle((o[0], o[1]), (o[2], o[3]), o[4]) for o in mission.obstacles],
                 people=[(tuple(map(tuple, p)), s) for p, s in mission.people] +
                 [(q.path, q.speed) for q in m.people if mission.map_people],
-                progress=log.append, limit_s=mission.limit_s,
-                config=_CONFIG or FlightConfig())
+                progress=rec.tee(log.append) if rec else log.append, limit_s=mission.limit_s,
+                config=_CONFIG or FlightConfig(), recorder=rec)
+    if rec is not None:
+        rec.finish("landed" if r.error is None else "failed", r.error)
     stop_if_interrupted(r.error)
     path = sum(math.dist(a[1:], b[1:]) for a, b in zip(r.trajectory, r.trajectory[1:]))
     if r.crashed:
@@ -152,14 +162,15 @@ def fly(mission: Mission, model=None) -> Outcome:
 
 
 def run(missions: list[Mission], perception: str, jobs: int = 1, on_done=None,
-        detector: str = "people", config=None) -> list[Outcome]:
-    """Fly every mission (``jobs`` processes); ``on_done(outcome)`` as each ends."""
+        detector: str = "people", config=None, record: str | None = None) -> list[Outcome]:
+    """Fly every mission (``jobs`` processes); ``on_done(outcome)`` as each ends;
+    ``record``: a folder to keep each mission's flight in (``FlightRecorder``)."""
     outcomes: list[Outcome] = []
 
     def done(o: Outcome):
         outcomes.append(o)
         on_done and on_done(o)
-    fly_all(fly, missions, jobs, _init_worker, (perception, detector, config), done)
+    fly_all(fly, missions, jobs, _init_worker, (perception, detector, config, record), done)
     return outcomes
 
 
@@ -264,7 +275,7 @@ def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
 def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
              out: Path | None = None, progress=print, detector: str = "people",
              config=None, walkers: bool = True, only: list[int] | None = None,
-             **route_limits) -> dict:
+             record: str | None = None, **route_limits) -> dict:
     """``only``: fly just these of the ``n`` missions (1-based numbers, as `eval compare`
     reports them): the same missions as in the whole run, each seeded by its own number."""
     missions = make_missions(maps, n, seed, walkers=walkers, **route_limits)
@@ -286,7 +297,8 @@ def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
                  f"{o.mission.goal} ({o.mission.route_m:.0f} m, {len(o.mission.obstacles)} "
                  f"boxes, {len(o.mission.people)} walkers): {what}; {o.flight_s:.0f} s, "
                  f"{o.miss_m:.2f} m off, clearance {o.clearance_m:.2f} m, {o.wall_s:.0f} s wall")
-    outcomes = run(missions, perception, jobs, report, detector, config)
+    outcomes = run(missions, perception, jobs, report, detector, config,
+                   str(record) if record else None)
     result = summary(outcomes, time.monotonic() - t0)
     if out is not None:
         (Path(out) / "summary.json").write_text(json.dumps(result, indent=1))

@@ -281,14 +281,16 @@ FRONT_WITHIN_S = 0.06  # a Multi-ranger range labels a frame this near it in tim
 RECORDED_FLIGHT_S = 10.0  # a recording is cut into flights this long: every 10th validates
 
 
-def from_recordings(out: Path, recordings, progress=None) -> int:
+def from_recordings(out: Path, recordings, progress=None, every: int = 1) -> int:
     """Frames of flights recorded with ``--record`` (folders, in order) as a depth set in
     ``out`` (a new or empty folder): each recording cut into flights of 10 s (so that one
     recording has a validation split: every 10th flight), each frame with the window
     labels it has — the simulator's exact ones (dry runs), else the Multi-ranger's front range
     as the centre's (its ToF cone, ~27°, is narrower than the centre window's 45°: a stand-in,
     not the same label) — and the position estimate at the frame's time. Frames with no label
-    are left out; recordings with none at all are an error. Returns the frames written."""
+    are left out, and so are frames on the floor (before take-off, after landing: the
+    network reads only in the air); recordings with none at all are an error. ``every``: keep every n-th frame
+    (consecutive frames at 15–30 frames/s are near-duplicates). Returns the frames written."""
     from .. import recorder
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise UsageError(f"--out {out}: not an empty folder; name a new one")
@@ -298,7 +300,7 @@ def from_recordings(out: Path, recordings, progress=None) -> int:
             raise UsageError(f"{path}: no {recorder.VIDEO}; the recording kept no frames")
     made = not out.exists()
     (out / "frames").mkdir(parents=True)
-    done, skipped = 0, 0
+    done, skipped, floor = 0, 0, 0
     with (out / "labels.csv").open("w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(FIELDS)
@@ -316,7 +318,14 @@ def from_recordings(out: Path, recordings, progress=None) -> int:
                 ok, image = cap.read()
                 if not ok:
                     break  # a recording cut short: its video may end before its table
+                if int(row["i"]) % every:
+                    continue
                 t = float(row["t"])
+                x, y, z, yaw = (float(np.interp(t, pose[:, 0], pose[:, c])) if len(pose)
+                                else math.nan for c in range(1, 5))
+                if not z > recorder.AIRBORNE_Z:  # not known (no pose) counts as on the floor
+                    floor += 1
+                    continue
                 labels = [_label(row.get(f"truth_{w}", "")) for w in ("left", "centre", "right")]
                 if all(map(math.isnan, labels)) and len(front):
                     j = int(np.argmin(np.abs(front[:, 0] - t)))
@@ -325,8 +334,6 @@ def from_recordings(out: Path, recordings, progress=None) -> int:
                 if all(map(math.isnan, labels)):
                     skipped += 1
                     continue
-                x, y, z, yaw = (float(np.interp(t, pose[:, 0], pose[:, c])) if len(pose)
-                                else 0.0 for c in range(1, 5))
                 if image.shape[:2] != (160, 256):
                     image = cv2.resize(image, (256, 160), interpolation=cv2.INTER_AREA)
                 name = f"{done:06d}.jpg"
@@ -352,7 +359,7 @@ def from_recordings(out: Path, recordings, progress=None) -> int:
                          f"Multi-ranger deck in range (its front range labels the centre)")
     (out / "info.json").write_text(json.dumps({
         "frames": done, "recordings": [str(p) for p, _ in loaded], "fields": FIELDS,
-        "unlabeled_frames_left_out": skipped,
+        "unlabeled_frames_left_out": skipped, "floor_frames_left_out": floor,
         "labels": "the simulator's (dry runs); a Multi-ranger's front range as the centre's"},
         indent=1))
     return done
