@@ -142,7 +142,9 @@ def fly(mission: Mission, model=None) -> Outcome:
                 progress=rec.tee(log.append) if rec else log.append, limit_s=mission.limit_s,
                 config=_CONFIG or FlightConfig(), recorder=rec)
     if rec is not None:
-        rec.finish("landed" if r.error is None else "failed", r.error)
+        from ..errors import InterruptedFlight
+        rec.finish("landed" if r.error is None else "interrupted"
+                   if isinstance(r.error, InterruptedFlight) else "failed", r.error)
     stop_if_interrupted(r.error)
     path = sum(math.dist(a[1:], b[1:]) for a, b in zip(r.trajectory, r.trajectory[1:]))
     if r.crashed:
