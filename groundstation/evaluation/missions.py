@@ -11,6 +11,7 @@ metre of route at 0.6 m/s).
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -98,14 +99,12 @@ def make_missions(maps: list[str], n: int, seed: int, min_route_m: float = 3.0,
 # ---------------------------------------------------------------------- flying one
 _MODEL = None
 _CONFIG = None  # the FlightConfig every mission flies with (`fly`'s options: --no-closing …)
-_RECORD = None  # `--record DIR`: each mission's flight kept in DIR/mission-NNN/
 
 
-def _init_worker(perception: str, detector: str = "people", config=None,
-                 record: str | None = None) -> None:
-    global _MODEL, _CONFIG, _RECORD
+def _init_worker(perception: str, detector: str = "people", config=None) -> None:
+    global _MODEL, _CONFIG
     os.environ.setdefault("MUJOCO_GL", "egl")
-    _MODEL, _CONFIG, _RECORD = _load_model(perception, detector), config, record
+    _MODEL, _CONFIG = _load_model(perception, detector), config
 
 
 def _load_model(perception: str, detector: str = "people"):
@@ -119,7 +118,8 @@ def _load_model(perception: str, detector: str = "people"):
     return with_people(NSIDORA(perception), detector)
 
 
-def fly(mission: Mission, model=None) -> Outcome:
+def fly(mission: Mission, model=None, record: str | None = None) -> Outcome:
+    """One mission; ``record``: keep its flight in record/mission-NNN/ (``--record``)."""
     from ..control.flight import FlightConfig
     from ..errors import MissionTimeoutError
     from ..maps import Obstacle, load_map
@@ -130,9 +130,9 @@ def fly(mission: Mission, model=None) -> Outcome:
     route = plan(m, mission.goal, mission.start)
     log: list[str] = []
     rec = None
-    if _RECORD:
+    if record:
         from ..recorder import FlightRecorder
-        rec = FlightRecorder(Path(_RECORD) / f"mission-{mission.index + 1:03d}", {
+        rec = FlightRecorder(Path(record) / f"mission-{mission.index + 1:03d}", {
             "kind": "mission", "map": mission.map, "route": [p.id for p in route.places],
             "dry_run": True, "seed": mission.world_seed, "mission": asdict(mission)}).open()
     r = dry_run(m, route, seed=mission.world_seed, model=model if model is not None else _MODEL,
@@ -172,7 +172,8 @@ def run(missions: list[Mission], perception: str, jobs: int = 1, on_done=None,
     def done(o: Outcome):
         outcomes.append(o)
         on_done and on_done(o)
-    fly_all(fly, missions, jobs, _init_worker, (perception, detector, config, record), done)
+    fly_all(functools.partial(fly, record=record) if record else fly, missions, jobs,
+            _init_worker, (perception, detector, config), done)
     return outcomes
 
 
