@@ -241,14 +241,17 @@ class FlightRecorder:
                 self._next_flush = time.monotonic() + FLUSH_EVERY_S
                 self._flush()
         except (OSError, ValueError) as exc:
-            self._fail(f"writing {name}.csv: {getattr(exc, 'strerror', None) or exc}")
+            self._fail_writing(name, exc)
 
     def _flush(self) -> None:
         for name, fh in list(self._files.items()):
             try:
                 fh.flush()
             except (OSError, ValueError) as exc:
-                self._fail(f"writing {name}.csv: {getattr(exc, 'strerror', None) or exc}")
+                self._fail_writing(name, exc)
+
+    def _fail_writing(self, name: str, exc: Exception) -> None:
+        self._fail(f"writing {name}.csv: {getattr(exc, 'strerror', None) or exc}")
 
     def _fail(self, why: str) -> None:
         if not self.failed:
@@ -365,8 +368,7 @@ def summary(folder) -> dict:
             nearest = (min(vals), t)
     out["nearest_m"], out["nearest_at_s"] = (round(nearest[0], 3), round(nearest[1] - t0, 3)) \
         if nearest else (None, None)
-    st = [_float(row["t"]) for row in r["setpoints"]]
-    out["setpoints"] = len(st)
+    out["setpoints"] = len(r["setpoints"])
     out["people_rows"] = len(r["people"])
     out["events"] = [(round(_float(row["t"]) - t0, 3) if row["t"] else None, row["line"])
                      for row in r["events"]]
