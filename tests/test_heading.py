@@ -80,6 +80,26 @@ def test_metrics_acc_is_within_pi_over_8():
     assert metrics(unit(truth), truth)["mse"] == pytest.approx(0.0, abs=1e-12)
 
 
+def test_a_model_that_tells_only_front_from_back_is_named():
+    """The state every heading run starts in (docs/results-heading.md): the answer lies on the
+    N-S axis, right for front and back views, wrong for side views."""
+    from groundstation.perception.heading import front_back_only
+    from groundstation.training.train_heading import front_back_only_warning
+    rng = np.random.default_rng(0)
+    truth = rng.uniform(-math.pi, math.pi, 4000)
+    collapsed = np.stack([np.zeros_like(truth), np.sign(np.sin(truth))], 1)  # N or S only
+    m = metrics(collapsed, truth)
+    assert m["side_acc"] == 0.0 and m["axis_acc"] == pytest.approx(1.0)
+    assert front_back_only(m)
+    good = metrics(unit(truth + rng.normal(0, 0.1, truth.shape)), truth)
+    assert good["side_acc"] > 0.9 and good["axis_acc"] > 0.9 and not front_back_only(good)
+    assert not front_back_only(metrics(unit(truth[:1] * 0 + 2.0), truth[:1] * 0 + 2.0))  # no side view
+    line = front_back_only_warning({"val_side_acc": m["side_acc"], "val_axis_acc": m["axis_acc"]})
+    assert line.startswith("warning:") and "--estimator ssl" in line and "0 %" in line
+    assert front_back_only_warning({"val_side_acc": 0.8, "val_axis_acc": 0.9}) is None
+    assert front_back_only_warning({}) is None  # a run from before these keys
+
+
 def test_mirror_flips_the_angle():
     for a, b in [(0.0, math.pi), (math.pi / 2, math.pi / 2), (-math.pi / 2, -math.pi / 2),
                  (math.pi / 4, 3 * math.pi / 4), (-math.pi / 4, -3 * math.pi / 4)]:

@@ -188,12 +188,28 @@ def mirror(alpha) -> np.ndarray:
 
 def metrics(pred_xy: np.ndarray, alpha_true: np.ndarray) -> dict:
     """The thesis's three metrics (section 2.1.1): MSE of the 2-d output (the SE averaged),
-    mean AngleDiff (rad) and Acc (share with AngleDiff ≤ π/8)."""
+    mean AngleDiff (rad) and Acc (share with AngleDiff ≤ π/8); and Acc on the side views
+    (``side_acc``: E and W, within π/8) and on the front and back views (``axis_acc``: N and
+    S). A run starts by telling front from back only — a box-shaped torso looks the same
+    turned ±45° — and then scores well on the second and near zero on the first."""
     pred_xy = np.asarray(pred_xy, dtype=np.float64)
+    alpha_true = np.asarray(alpha_true, dtype=np.float64)
     diff = angle_diff(np.arctan2(pred_xy[:, 1], pred_xy[:, 0]), alpha_true)
     se = ((pred_xy - unit(alpha_true)) ** 2).sum(axis=1)
+    hit = diff <= ACC_RAD
+    side = np.abs(np.cos(alpha_true)) >= math.cos(ACC_RAD)
+    axis = np.abs(np.sin(alpha_true)) >= math.cos(ACC_RAD)
+    share = lambda where: float(hit[where].mean()) if where.any() else None  # noqa: E731
     return {"mse": float(se.mean() / 2), "angle_diff_rad": float(diff.mean()),
-            "acc": float((diff <= ACC_RAD).mean()), "n": int(len(diff))}
+            "acc": float(hit.mean()), "n": int(len(diff)),
+            "side_acc": share(side), "axis_acc": share(axis)}
+
+
+def front_back_only(m: dict) -> bool:
+    """Whether metrics ``m`` are those of a model that has learned front from back but not yet
+    left from right: side views under 30 % Acc while front and back views pass 50 %."""
+    return (m.get("side_acc") is not None and m.get("axis_acc") is not None
+            and m["side_acc"] < 0.3 and m["axis_acc"] > 0.5)
 
 
 # ------------------------------------------------------------------ checkpoints

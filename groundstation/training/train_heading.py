@@ -25,8 +25,8 @@ import torch
 from ..errors import UsageError
 from ..perception import checkpoint
 from . import resume, save_state, state_path, to_batch
-from ..perception.heading import (HeadingNet, metrics, mirror, random_triplets,
-                                  supervised_loss, temporal_triplet_loss, unit)
+from ..perception.heading import (HeadingNet, front_back_only, metrics, mirror,
+                                  random_triplets, supervised_loss, temporal_triplet_loss, unit)
 from .heading_data import CROP, MARGIN, HeadingCrops
 
 HUE, SAT_VAL = 10, 60  # section 3.7
@@ -161,7 +161,8 @@ def train(args) -> dict:
                   "train_unsupervised": total_u / max(seen, 1) if ssl else None,
                   "images_per_s": seen / max(time.monotonic() - t0, 1e-9),
                   "val_loss": m["mse"], "val_angle_diff_rad": m["angle_diff_rad"],
-                  "val_acc": m["acc"]}
+                  "val_acc": m["acc"], "val_side_acc": m["side_acc"],
+                  "val_axis_acc": m["axis_acc"]}
         history.append(record)
         if m["mse"] < best:
             best = m["mse"]
@@ -170,9 +171,30 @@ def train(args) -> dict:
         save_state(state, model, opt, epoch + 1, best, history)
         if show:
             print(f"epoch {epoch + 1}: loss {record['train_loss']:.4f}, val MSE {m['mse']:.4f}, "
-                  f"AngleDiff {m['angle_diff_rad']:.3f} rad, Acc {100 * m['acc']:.1f} %, "
+                  f"AngleDiff {m['angle_diff_rad']:.3f} rad, Acc {100 * m['acc']:.1f} % "
+                  f"(side views {_percent(m['side_acc'])}, front and back {_percent(m['axis_acc'])}), "
                   f"{record['images_per_s']:.0f} labeled crops/s", file=sys.stderr, flush=True)
-    return min(history, key=lambda r: r["val_loss"]) if history else {}
+    best_record = min(history, key=lambda r: r["val_loss"]) if history else {}
+    warning = front_back_only_warning(best_record)
+    if warning:
+        print(warning, file=sys.stderr, flush=True)
+    return best_record
+
+
+def _percent(share) -> str:
+    return "—" if share is None else f"{100 * share:.0f} %"
+
+
+def front_back_only_warning(record: dict) -> str | None:
+    """A line for a run whose best epoch still tells front from back only (every run passes
+    through that state; docs/results-heading.md saw runs stay in it for 384,000 crops)."""
+    m = {"side_acc": record.get("val_side_acc"), "axis_acc": record.get("val_axis_acc")}
+    if not front_back_only(m):
+        return None
+    return (f"warning: the model tells front from back but not yet left from right (side views "
+            f"{_percent(m['side_acc'])} Acc, front and back {_percent(m['axis_acc'])}): train "
+            f"longer (--epochs, --steps-per-epoch) or with --estimator ssl, which left that "
+            f"state sooner in our runs")
 
 
 def _subset(crops: HeadingCrops, idx: np.ndarray) -> HeadingCrops:
