@@ -2,7 +2,7 @@
 # The thesis's Table 5.3 grid (2 extractors x 3 estimators) and Table 5.4 label-fraction study
 # (1, 5, 20, 100 % labeled; vanilla vs SSL), on the balanced heading data of models/heading.md,
 # every run with the same budget: 6 epochs of 1,000 steps of 64 labeled crops (384,000 seen),
-# seed 0 (and seed 1 for the 100 % mobile vanilla and SSL cells), one thread each, two at a time. Usage: bash docs/experiments/heading_study.sh OUTDIR
+# seed 0 (and seeds 1, 2 for the 100 % mobile vanilla and SSL cells), one thread each, two at a time. Usage: bash docs/experiments/heading_study.sh OUTDIR
 set -euo pipefail
 out=${1:?usage: heading_study.sh OUTDIR}
 mkdir -p "$out"
@@ -23,5 +23,6 @@ printf '%s\n' \
     "mobile-ssl-f01 mobile ssl 0.01" "mobile-ssl-f05 mobile ssl 0.05" "mobile-ssl-f20 mobile ssl 0.2" \
     "base-vanilla base vanilla 1" "base-rnn base rnn 1" "mobile-vanilla mobile vanilla 1" "mobile-rnn mobile rnn 1" \
     "mobile-vanilla-f01 mobile vanilla 0.01" "mobile-vanilla-f05 mobile vanilla 0.05" "mobile-vanilla-f20 mobile vanilla 0.2" \
-    "mobile-vanilla-s1 mobile vanilla 1 1" "mobile-ssl-s1 mobile ssl 1 1" |
+    "mobile-vanilla-s1 mobile vanilla 1 1" "mobile-ssl-s1 mobile ssl 1 1" \
+    "mobile-vanilla-s2 mobile vanilla 1 2" "mobile-ssl-s2 mobile ssl 1 2" |
     xargs -P 2 -L 1 bash -c 'run "$@"' _
