@@ -197,12 +197,12 @@ def metrics(pred_xy: np.ndarray, alpha_true: np.ndarray) -> dict:
     diff = angle_diff(np.arctan2(pred_xy[:, 1], pred_xy[:, 0]), alpha_true)
     se = ((pred_xy - unit(alpha_true)) ** 2).sum(axis=1)
     hit = diff <= ACC_RAD
-    side = np.abs(np.cos(alpha_true)) >= math.cos(ACC_RAD)
-    axis = np.abs(np.sin(alpha_true)) >= math.cos(ACC_RAD)
-    share = lambda where: float(hit[where].mean()) if where.any() else None  # noqa: E731
+    within = math.cos(ACC_RAD)  # of E or W (|cos α|), of N or S (|sin α|)
+    side, axis = np.abs(np.cos(alpha_true)) >= within, np.abs(np.sin(alpha_true)) >= within
     return {"mse": float(se.mean() / 2), "angle_diff_rad": float(diff.mean()),
             "acc": float(hit.mean()), "n": int(len(diff)),
-            "side_acc": share(side), "axis_acc": share(axis)}
+            "side_acc": float(hit[side].mean()) if side.any() else None,
+            "axis_acc": float(hit[axis].mean()) if axis.any() else None}
 
 
 def front_back_only(m: dict) -> bool:
