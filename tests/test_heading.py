@@ -90,10 +90,12 @@ def test_a_model_that_tells_only_front_from_back_is_named():
     collapsed = np.stack([np.zeros_like(truth), np.sign(np.sin(truth))], 1)  # N or S only
     m = metrics(collapsed, truth)
     assert m["side_acc"] == 0.0 and m["axis_acc"] == pytest.approx(1.0)
-    assert front_back_only(m)
+    assert front_back_only(m["side_acc"], m["axis_acc"])
     good = metrics(unit(truth + rng.normal(0, 0.1, truth.shape)), truth)
-    assert good["side_acc"] > 0.9 and good["axis_acc"] > 0.9 and not front_back_only(good)
-    assert not front_back_only(metrics(unit(truth[:1] * 0 + 2.0), truth[:1] * 0 + 2.0))  # no side view
+    assert good["side_acc"] > 0.9 and good["axis_acc"] > 0.9
+    assert not front_back_only(good["side_acc"], good["axis_acc"])
+    north = metrics(unit(np.array([2.0])), np.array([2.0]))  # no side view in the set
+    assert north["side_acc"] is None and not front_back_only(north["side_acc"], north["axis_acc"])
     line = front_back_only_warning({"val_side_acc": m["side_acc"], "val_axis_acc": m["axis_acc"]})
     assert line.startswith("warning:") and "--estimator ssl" in line and "0 %" in line
     assert front_back_only_warning({"val_side_acc": 0.8, "val_axis_acc": 0.9}) is None

@@ -205,11 +205,11 @@ def metrics(pred_xy: np.ndarray, alpha_true: np.ndarray) -> dict:
             "axis_acc": float(hit[axis].mean()) if axis.any() else None}
 
 
-def front_back_only(m: dict) -> bool:
-    """Whether metrics ``m`` are those of a model that has learned front from back but not yet
-    left from right: side views under 30 % Acc while front and back views pass 50 %."""
-    return (m.get("side_acc") is not None and m.get("axis_acc") is not None
-            and m["side_acc"] < 0.3 and m["axis_acc"] > 0.5)
+def front_back_only(side_acc: float | None, axis_acc: float | None) -> bool:
+    """Whether a model with these Acc (``metrics``' ``side_acc`` and ``axis_acc``) has learned
+    front from back but not yet left from right: side views under 30 %, front and back over
+    50 %. None (no such views scored) is never that state."""
+    return side_acc is not None and axis_acc is not None and side_acc < 0.3 and axis_acc > 0.5
 
 
 # ------------------------------------------------------------------ checkpoints

@@ -188,11 +188,11 @@ def _percent(share) -> str:
 def front_back_only_warning(record: dict) -> str | None:
     """A line for a run whose best epoch still tells front from back only (every run passes
     through that state; docs/results-heading.md saw runs stay in it for 384,000 crops)."""
-    m = {"side_acc": record.get("val_side_acc"), "axis_acc": record.get("val_axis_acc")}
-    if not front_back_only(m):
+    side, axis = record.get("val_side_acc"), record.get("val_axis_acc")
+    if not front_back_only(side, axis):
         return None
     return (f"warning: the model tells front from back but not yet left from right (side views "
-            f"{_percent(m['side_acc'])} Acc, front and back {_percent(m['axis_acc'])}): train "
+            f"{_percent(side)} Acc, front and back {_percent(axis)}): train "
             f"longer (--epochs, --steps-per-epoch) or with --estimator ssl, which left that "
             f"state sooner in our runs")
 
