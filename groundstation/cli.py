@@ -533,11 +533,13 @@ def cmd_dataset_depth(args) -> int:
     if args.from_recording:
         with tqdm(unit="frame", desc="converting", disable=args.quiet) as bar:
             n = from_recordings(out, args.from_recording, progress=bar.update,
-                                every=args.every)
-        left_out = json.loads((out / "info.json").read_text())["unlabeled_frames_left_out"]
+                                every=args.every, nearer_than=args.nearer_than)
+        info = json.loads((out / "info.json").read_text())
+        far = f", {info['far_frames_left_out']} with the centre window no nearer than " \
+              f"{args.nearer_than:g} m" if args.nearer_than is not None else ""
         print(f"{out}: {n} frames with window labels from {len(args.from_recording)} "
-              f"recording(s) (labels.csv, frames/; unknown windows left empty; {left_out} "
-              f"frames without any label left out)")
+              f"recording(s) (labels.csv, frames/; unknown windows left empty; "
+              f"{info['unlabeled_frames_left_out']} frames without any label left out{far})")
         return 0
     have = len(read_rows(out)) if (out / "labels.csv").exists() else 0
     if have >= args.frames:
@@ -1139,6 +1141,11 @@ def build_parser() -> argparse.ArgumentParser:
                              "by a Multi-ranger's front range (the centre window only)")
     ddepth.add_argument("--every", type=_positive_int, default=1, metavar="N",
                         help="with --from-recording: keep every N-th frame (1: all)")
+    ddepth.add_argument("--nearer-than", type=_number(0.0, 100.0, above_low=True), default=None,
+                        metavar="M",
+                        help="with --from-recording: keep only frames whose centre window is "
+                             "labelled nearer than M metres (where the flight decides: a box, "
+                             "wall or person ahead; default: all)")
     ddepth.set_defaults(func=cmd_dataset_depth)
     dheading = _dataset_parser(
         dataset_sub, "heading", "person crops with their walking direction",

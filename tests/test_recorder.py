@@ -243,6 +243,14 @@ def test_recorded_flights_become_a_depth_set(recorded, tmp_path):
     assert info["unlabeled_frames_left_out"] == len(table) - len(expect)
     assert from_recordings(tmp_path / "thin", [folder], every=3) == len(
         [r for r in up if int(r["i"]) % 3 == 0])
+    # Where the flight decides: only frames with something within a metre ahead.
+    near = [r for r in up if float(r["truth_centre"]) < 1.0]
+    assert 0 < from_recordings(tmp_path / "near", [folder], nearer_than=1.0) == len(near) < n
+    assert json.loads((tmp_path / "near" / "info.json").read_text())[
+        "far_frames_left_out"] == len(up) - len(near)
+    with pytest.raises(UsageError, match="nearer than 0.01 m: raise --nearer-than"):
+        from_recordings(tmp_path / "none-near", [folder], nearer_than=0.01)
+    assert not (tmp_path / "none-near").exists()
 
     (tmp_path / "blind").mkdir()
     with pytest.raises(UsageError, match="has a label: a dry run's frames carry the simulator's"):

@@ -281,7 +281,8 @@ FRONT_WITHIN_S = 0.06  # a Multi-ranger range labels a frame this near it in tim
 RECORDED_FLIGHT_S = 10.0  # a recording is cut into flights this long: every 10th validates
 
 
-def from_recordings(out: Path, recordings, progress=None, every: int = 1) -> int:
+def from_recordings(out: Path, recordings, progress=None, every: int = 1,
+                    nearer_than: float | None = None) -> int:
     """Frames of flights recorded with ``--record`` (folders, in order) as a depth set in
     ``out`` (a new or empty folder): each recording cut into flights of 10 s (so that one
     recording has a validation split: every 10th flight), each frame with the window
@@ -290,7 +291,11 @@ def from_recordings(out: Path, recordings, progress=None, every: int = 1) -> int
     not the same label) — and the position estimate at the frame's time. Frames with no label
     are left out, and so are frames on the floor (before take-off, after landing: the
     network reads only in the air); recordings with none at all are an error. ``every``: keep every n-th frame
-    (consecutive frames at 15–30 frames/s are near-duplicates). Returns the frames written."""
+    (consecutive frames at 15–30 frames/s are near-duplicates). ``nearer_than``: keep only
+    frames whose centre window is labelled nearer than this (metres): where the flight
+    decides (the flight's zones follow the centre distance: a box, a wall or a person ahead),
+    not the long runs of open corridor that make most of a flight (in corridors 1.2–3 m wide
+    a side window reads a wall within 1 m in half the frames). Returns the frames written."""
     from .. import recorder
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise UsageError(f"--out {out}: not an empty folder; name a new one")
@@ -300,7 +305,7 @@ def from_recordings(out: Path, recordings, progress=None, every: int = 1) -> int
             raise UsageError(f"{path}: no {recorder.VIDEO}; the recording kept no frames")
     made = not out.exists()
     (out / "frames").mkdir(parents=True)
-    done, skipped, floor = 0, 0, 0
+    done, skipped, floor, far = 0, 0, 0, 0
     with (out / "labels.csv").open("w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(FIELDS)
@@ -334,6 +339,9 @@ def from_recordings(out: Path, recordings, progress=None, every: int = 1) -> int
                 if all(map(math.isnan, labels)):
                     skipped += 1
                     continue
+                if nearer_than is not None and not labels[1] < nearer_than:
+                    far += 1
+                    continue
                 if image.shape[:2] != (160, 256):
                     image = cv2.resize(image, (256, 160), interpolation=cv2.INTER_AREA)
                 name = f"{done:06d}.jpg"
@@ -354,12 +362,17 @@ def from_recordings(out: Path, recordings, progress=None, every: int = 1) -> int
         else:
             shutil.rmtree(out / "frames")
             (out / "labels.csv").unlink()
-        raise UsageError(f"no frame of {', '.join(str(p) for p, _ in loaded)} has a label: a "
+        which = ', '.join(str(p) for p, _ in loaded)
+        if far:
+            raise UsageError(f"no frame of {which} has its centre window labelled nearer than "
+                             f"{nearer_than:g} m: raise --nearer-than, or leave it out")
+        raise UsageError(f"no frame of {which} has a label: a "
                          f"dry run's frames carry the simulator's, a real flight needs a "
                          f"Multi-ranger deck in range (its front range labels the centre)")
     (out / "info.json").write_text(json.dumps({
         "frames": done, "recordings": [str(p) for p, _ in loaded], "fields": FIELDS,
         "unlabeled_frames_left_out": skipped, "floor_frames_left_out": floor,
+        "far_frames_left_out": far, "nearer_than_m": nearer_than,
         "labels": "the simulator's (dry runs); a Multi-ranger's front range as the centre's"},
         indent=1))
     return done
