@@ -366,9 +366,9 @@ def from_recordings(out: Path, recordings, progress=None, every: int = 1,
         if far:
             raise UsageError(f"no frame of {which} has its centre window labelled nearer than "
                              f"{nearer_than:g} m: raise --nearer-than, or leave it out")
-        raise UsageError(f"no frame of {which} has a label: a "
-                         f"dry run's frames carry the simulator's, a real flight needs a "
-                         f"Multi-ranger deck in range (its front range labels the centre)")
+        raise UsageError(f"no frame of {which} has a label: a dry run's frames carry the "
+                         f"simulator's, a real flight needs a Multi-ranger deck in range (its "
+                         f"front range labels the centre)")
     (out / "info.json").write_text(json.dumps({
         "frames": done, "recordings": [str(p) for p, _ in loaded], "fields": FIELDS,
         "unlabeled_frames_left_out": skipped, "floor_frames_left_out": floor,

@@ -172,7 +172,8 @@ def train(args) -> dict:
         if show:
             print(f"epoch {epoch + 1}: loss {record['train_loss']:.4f}, val MSE {m['mse']:.4f}, "
                   f"AngleDiff {m['angle_diff_rad']:.3f} rad, Acc {100 * m['acc']:.1f} % "
-                  f"(side views {_percent(m['side_acc'])}, front and back {_percent(m['axis_acc'])}), "
+                  f"(side views {_percent(m['side_acc'])}, "
+                  f"front and back {_percent(m['axis_acc'])}), "
                   f"{record['images_per_s']:.0f} labeled crops/s", file=sys.stderr, flush=True)
     best_record = min(history, key=lambda r: r["val_loss"]) if history else {}
     warning = front_back_only_warning(best_record)
