@@ -597,7 +597,7 @@ def cmd_dataset_people(args) -> int:
     with tqdm(total=args.frames, initial=have, unit="frame", desc="rendering",
               disable=args.quiet) as bar:
         n = generate(out, args.maps, args.frames, args.seed, progress=bar.update,
-                     near=args.near)
+                     near=args.near, hard=args.hard)
     names, boxes = read_frames(out)
     print(f"{out}: {n} frames, {sum(len(b) for b in boxes.values())} people boxed "
           f"(frames.csv, boxes.csv, frames/)")
@@ -671,9 +671,11 @@ def cmd_eval_people(args) -> int:
 
         def pct(v):
             return "  n/a" if v is None else f"{100 * v:5.0f}"
-        print(f"  {name:<28} {100 * r['ap50']:6.1f} {100 * r['precision']:6.1f} "
-              f"{100 * r['recall']:6.1f} {pct(r['recall_far'])} {pct(r['recall_mid'])} "
-              f"{pct(r['recall_near'])} {r['false_alarms_per_frame']:11.2f} {r['fps']:9.0f}")
+        for label, m, fps in ((name, r, f"{r['fps']:9.0f}"),
+                              ("  duplicates merged", r["merged"], "")):
+            print(f"  {label:<28} {100 * m['ap50']:6.1f} {100 * m['precision']:6.1f} "
+                  f"{100 * m['recall']:6.1f} {pct(m['recall_far'])} {pct(m['recall_mid'])} "
+                  f"{pct(m['recall_near'])} {m['false_alarms_per_frame']:11.2f} {fps:>9}")
     if args.json:
         print(json.dumps(results))
     return 0
@@ -1180,6 +1182,10 @@ def build_parser() -> argparse.ArgumentParser:
                          help="the fraction of frames near a walker taken from 0.6-1.2 m "
                               "instead of 1.2-7 m, where a hovering drone meets people who "
                               "wait or step aside (0)")
+    dpeople.add_argument("--hard", type=_number(0.0, 1.0), default=0.0, metavar="P",
+                         help="the fraction of frames taken close up (0.1-1.4 m) to a wall "
+                              "or a box face, the worlds with boxes in their corridors: what "
+                              "a detector must not take for a person (0)")
     dpeople.set_defaults(func=cmd_dataset_people)
 
     train_sub = _group(sub, "train", "train a network on recorded or rendered data", "KIND")

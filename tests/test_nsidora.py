@@ -146,14 +146,14 @@ def test_short_flights_give_more_views_for_the_same_frames(tmp_path):
 
 
 def test_facing_box_flights_start_close_in_front_of_a_box():
-    from groundstation.training.depth_data import _facing_box_pose, random_obstacles
+    from groundstation.training.depth_data import facing_box_pose, random_obstacles
     lab = load_map("maps/lab.yaml")
     rng = np.random.default_rng(7)
     world = MapWorld(lab, 7, obstacles=random_obstacles(lab, rng, 4), people=[])
     assert world.obstacles
     near = []
     for _ in range(30):
-        x, y, z, yaw = _facing_box_pose(lab, world, rng)
+        x, y, z, yaw = facing_box_pose(lab, world, rng)
         assert world.collision(x, y, z) is None
         gap = min(math.hypot(max(b.min[0] - x, 0, x - b.max[0]), max(b.min[1] - y, 0, y - b.max[1]))
                   for b in world.obstacles)
@@ -161,19 +161,19 @@ def test_facing_box_flights_start_close_in_front_of_a_box():
         near.append(min(world.window_distances(x, y, z, yaw)))
     assert np.mean(np.array(near) < 1.0) > 0.5  # most of them see something within a metre
     bare = MapWorld(lab, 7, people=[])
-    assert _facing_box_pose(lab, bare, rng) is None or bare.obstacles
+    assert facing_box_pose(lab, bare, rng) is None or bare.obstacles
 
 
 
 def test_level_box_flights_put_the_drone_at_the_boxs_top_and_the_labels_see_it():
-    from groundstation.training.depth_data import _facing_box_pose, random_obstacles
+    from groundstation.training.depth_data import facing_box_pose, random_obstacles
     lab = load_map("maps/lab.yaml")
     rng = np.random.default_rng(8)
     world = MapWorld(lab, 8, obstacles=random_obstacles(lab, rng, 4), people=[])
     tops = {round(b.height, 6) for b in world.obstacles}
     met = cleared = 0
     for _ in range(40):
-        x, y, z, yaw = _facing_box_pose(lab, world, rng, level=1.0)
+        x, y, z, yaw = facing_box_pose(lab, world, rng, level=1.0)
         top = min(tops, key=lambda h: abs(h - z))
         assert -0.03 - 1e-9 <= z - top <= 0.07 + 1e-9  # 3 cm under to 7 cm over a top
         met += z - top < 0.03  # the body (±2 cm, labels ±3 cm) meets the box

@@ -52,6 +52,29 @@ def test_matching_and_average_precision():
     assert s["recall"] == 0.5 and s["precision"] == 0.5 and s["false_alarms_per_frame"] == 1.0
 
 
+def test_duplicate_boxes_on_one_person_are_merged_and_scored_both_ways():
+    from types import SimpleNamespace
+
+    from groundstation.evaluation.people import score_detector
+    from groundstation.perception.people import Detection, PersonDetector, merge_duplicates
+    body, part, other = (100.0, 10.0, 160.0, 150.0), (104.0, 14.0, 160.0, 140.0), \
+        (170.0, 10.0, 230.0, 150.0)
+    kept = merge_duplicates([Detection(part, 0.6), Detection(body, 0.8), Detection(other, 0.5)])
+    assert sorted(d.box for d in kept) == [body, other]  # the best of the pair, and the other
+
+    class Twice(PersonDetector):  # each person boxed twice, as a near one is by the heat map
+        name, tight = "twice", True
+
+        def __call__(self, image):
+            return [Detection(body, 0.9), Detection(part, 0.7)]
+
+    frames = SimpleNamespace(images=[np.zeros((160, 256, 3), np.uint8)] * 4,
+                             boxes=[np.array([body], np.float32)] * 4)
+    r = score_detector(Twice(), frames)
+    assert r["recall"] == 1.0 and r["false_alarms_per_frame"] == 1.0
+    assert r["merged"]["recall"] == 1.0 and r["merged"]["false_alarms_per_frame"] == 0.0
+
+
 @pytest.fixture(scope="module")
 def people_sets(tmp_path_factory):
     root = tmp_path_factory.mktemp("people")
@@ -87,6 +110,38 @@ def test_people_set_format_resume_and_loader(people_sets, tmp_path):
     (user / "boxes.csv").write_text("frame,x0,y0,x1,y1\nb.png,1,2,3,4\n")
     with pytest.raises(Exception, match="not in frames.csv"):
         pdata.read_frames(user)
+
+
+def test_hard_frames_are_close_up_to_a_wall_or_a_box_face(tmp_path):
+    from groundstation.maps import load_map
+    from groundstation.training.depth_data import random_obstacles
+    from groundstation.training.heading_data import walking_world
+    lab = load_map("maps/lab.yaml")
+    rng = np.random.default_rng(4)
+    world = walking_world(lab, 7, rng, obstacles=random_obstacles(lab, rng, 4))
+    try:
+        walls = at_box = 0
+        for _ in range(80):
+            pose = pdata.close_up_pose(lab, world, rng)
+            if pose is None:
+                continue
+            x, y, z, _ = pose
+            assert lab.is_free(x, y, margin=0.07) and not world.collision(x, y, z)
+            if any(b.min[0] - 1.5 < x < b.max[0] + 1.5 and b.min[1] - 1.5 < y < b.max[1] + 1.5
+                   for b in world.obstacles):
+                at_box += 1  # in front of a box face, near its middle or off its edge
+            else:  # a wall (or whatever else) 0.1-1.2 m along the camera's axis
+                assert 0.09 <= world.ranges(*pose)["front"] <= 1.21
+                walls += 1
+        assert walls >= 12 and at_box >= 20, (walls, at_box)
+    finally:
+        world.close()
+    # A set of them: written like any other, its share recorded.
+    out = tmp_path / "hard"
+    assert pdata.generate(out, ["maps/lab.yaml"], 30, seed=3, hard=1.0) == 30
+    import json
+    assert json.loads((out / "info.json").read_text())["hard"] == 1.0
+    assert len(pdata.PeopleFrames(out)) == 30
 
 
 def test_a_tiny_training_run_lowers_the_loss_and_loads_as_a_detector(people_sets, tmp_path,

@@ -1,7 +1,8 @@
 """Person detectors scored on a people set (``groundstation eval people``): average precision
 at IoU 0.5 (VOC's all-point interpolation), precision and recall at the detector's operating
 threshold, recall by box height (far < 30 px ≤ mid < 80 px ≤ near), false alarms per frame,
-and batch-1 frames/s with preprocessing.
+and batch-1 frames/s with preprocessing; the same again (``merged``) on the boxes the
+follower's tracker gets, with duplicates merged (``perception.people.merge_duplicates``).
 """
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import time
 
 import numpy as np
 
-from ..perception.people import iou
+from ..perception.people import Detection, iou, merge_duplicates
 
 LOW = 0.05  # score floor for the precision-recall curve of the learned detector
 SIZES = (("far", 0, 30), ("mid", 30, 80), ("near", 80, 1e9))
@@ -100,4 +101,8 @@ def score_detector(detector, frames) -> dict:
         if learned:
             detector.threshold = threshold
     fps = len(per_frame) / max(time.perf_counter() - t0, 1e-9)
-    return {**summarize(per_frame, threshold if learned else -np.inf), "fps": fps}
+    merged = [([(d.box, d.score) for d in merge_duplicates([Detection(*f) for f in found])],
+               truth) for found, truth in per_frame]
+    threshold = threshold if learned else -np.inf
+    return {**summarize(per_frame, threshold), "fps": fps,
+            "merged": summarize(merged, threshold)}

@@ -64,6 +64,17 @@ def _nms(boxes: list, scores: list, threshold: float, overlap: float = 0.45) -> 
             for i in np.asarray(keep).ravel()]
 
 
+def merge_duplicates(dets: list[Detection], overlap: float = 0.5) -> list[Detection]:
+    """The best of boxes overlapping by IoU ≥ ``overlap``: what the people pipeline tracks.
+    A person near enough to fill the frame raises several peaks of the learned detector's
+    heat map, each with its box (CenterNet's "no NMS" holds for objects a few cells wide);
+    of the shipped detector's false alarms on the people test set, 6 in 10 are such
+    duplicates (`eval people`). The missions' obstacle fusion keeps them all: there the
+    extra boxes widen the windows a near person (or a box read as one) covers, and with one
+    box a person 100 missions fell from 95 to 89 (`docs/NOTES.md`)."""
+    return _nms([d.box for d in dets], [d.score for d in dets], 0.0, overlap)
+
+
 class HogDetector(PersonDetector):
     """OpenCV's HOG + linear SVM people detector (Dalal & Triggs; no weights to download).
 
@@ -513,12 +524,7 @@ class PersonPerception:
         image = frame.image
         dets = self.detector(image, frame.people) if isinstance(self.detector, OracleDetector) \
             else self.detector(image)
-        # A person near enough to fill the frame raises several peaks of the learned
-        # detector's heat map, each with its box: the tracker gets one (CenterNet's "no NMS"
-        # holds for objects a few cells wide). The missions' obstacle fusion keeps them all:
-        # there the extra boxes widen the windows a near person (or a box read as one) covers,
-        # and with one box a person 100 missions fell from 95 to 89 (`docs/NOTES.md`).
-        dets = _nms([d.box for d in dets], [d.score for d in dets], 0.0, overlap=0.5)
+        dets = merge_duplicates(dets)
         self.tracker.update(frame.t, dets, image)
         tr = self.tracker.target
         if tr is None:

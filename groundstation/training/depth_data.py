@@ -96,7 +96,7 @@ def random_obstacles(m: CorridorMap, rng: np.random.Generator, n: int, corridors
     return out
 
 
-def _free_pose(m, world, rng) -> tuple[float, float, float, float]:
+def free_pose(m, world, rng) -> tuple[float, float, float, float]:
     """A random pose in free space, at least 0.15 m from anything, heading mostly along a
     corridor, sometimes straight at a wall or obstacle from close by."""
     for _ in range(200):
@@ -142,7 +142,7 @@ def _facing_person_pose(m, world, rng) -> tuple[float, float, float, float] | No
     return None
 
 
-def _facing_box_pose(m, world, rng, level: float = 0.0) -> tuple[float, float, float, float] | None:
+def facing_box_pose(m, world, rng, level: float = 0.0) -> tuple[float, float, float, float] | None:
     """A pose 0.08–1.4 m in front of one face of a box, facing it (± 20°), shifted along the
     face so that the box fills one, two or all three windows; None if the world has no box
     with free space in front of it. The flights in which boxes were hit began here: from
@@ -177,7 +177,7 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
     world costs about 20 frames' rendering). ``clutter=False`` leaves out random obstacles
     and people (the map's own obstacles stay), so a frame's world is rebuilt from its map and
     world seed alone. ``facing_boxes``: the fraction of flights that start close in front of a
-    box (see ``_facing_box_pose``); with it, each building gets 2–5 boxes instead of 0–3.
+    box (see ``facing_box_pose``); with it, each building gets 2–5 boxes instead of 0–3.
     ``level_boxes``: the fraction of those with the camera near the box's top, where the
     labels (rays over the drone's body height) say near or clear by a few centimetres.
     ``facing_people``: the fraction of flights that start 0.1–1.4 m from a person, anywhere
@@ -224,8 +224,8 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
                 world.advance_to(t0)  # the people where they will be in the first frame
                 pose = _facing_person_pose(m, world, rng)
             elif facing_boxes and rng.random() < facing_boxes:
-                pose = _facing_box_pose(m, world, rng, level_boxes)
-            x, y, z, yaw = pose or _free_pose(m, world, rng)
+                pose = facing_box_pose(m, world, rng, level_boxes)
+            x, y, z, yaw = pose or free_pose(m, world, rng)
             speed, yaw_rate = rng.uniform(0.0, 0.8), rng.normal(0, 30)
             drawn = float(rng.uniform(0, 60))  # drawn anyway: sets made without people
             t0 = drawn if t0 is None else t0      # facing keep their random stream

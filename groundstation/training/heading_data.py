@@ -78,12 +78,13 @@ def random_walk(m: CorridorMap, rng: np.random.Generator, legs: int = 8) -> list
     return path
 
 
-def walking_world(m: CorridorMap, world_seed: int, rng: np.random.Generator):
-    """A MapWorld of ``m`` with WALKERS_PER_WORLD people on random routes at 0.6–1.5 m/s."""
+def walking_world(m: CorridorMap, world_seed: int, rng: np.random.Generator, obstacles=()):
+    """A MapWorld of ``m`` with WALKERS_PER_WORLD people on random routes at 0.6–1.5 m/s (and
+    ``obstacles``, boxes in its corridors)."""
     from ..sim.world import MapWorld
     people = [(random_walk(m, rng), float(rng.uniform(0.6, 1.5)))
               for _ in range(WALKERS_PER_WORLD)]
-    return MapWorld(m, world_seed, people=people)
+    return MapWorld(m, world_seed, people=people, obstacles=list(obstacles))
 
 
 @dataclass

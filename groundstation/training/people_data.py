@@ -13,6 +13,13 @@ found 30 % of people 0.6 m away and 87 % at 0.8 m; twenty-second session). Those
 not kept when someone nearer than ``MIN_DISTANCE_M`` is in view: unlabelled, they would
 teach that a person filling the picture is not one.
 
+``--hard P``: that fraction of all frames close up to a wall or a box face (0.1–1.4 m, facing
+it), the worlds with 2–5 boxes in their corridors: what the drone sees most of while it
+avoids, and where the detector trained without them fired on walls and box faces with
+scores above a real person's (0.57–0.65 against 0.39–0.45; thirty-second session). People
+in those frames are boxed as in any other; a frame with someone nearer than
+``MIN_DISTANCE_M`` in view is not kept (see above).
+
 On disk (a user's own labelled frames can be written the same way)::
 
     DIR/frames/000000.jpg …      the frames (any size; boxes in its pixels)
@@ -31,6 +38,7 @@ import cv2
 import numpy as np
 
 from ..maps import load_map
+from .depth_data import facing_box_pose, free_pose, random_obstacles
 from .heading_data import walking_world
 
 FRAMES_PER_WORLD = 60
@@ -38,13 +46,15 @@ MIN_BOX_H = 8  # px: smaller people are not labelled (nor expected to be found)
 MIN_DISTANCE_M = 0.6  # nearer, a body part beside the lens projects across the whole frame
 WALKER_M = (1.2, 7.0)  # camera to the walker a frame is taken near, metres
 NEAR_M = (MIN_DISTANCE_M, WALKER_M[0])  # ... for the ``near`` share
+CLOSE_UP_M = (0.1, 1.2)  # camera to the wall ahead in a ``hard`` frame (box faces: 0.08–1.4)
 
 
 def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
-             near: float = 0.0) -> int:
+             near: float = 0.0, hard: float = 0.0) -> int:
     """Render ``frames`` frames into ``out`` (resumable: rows already there are kept).
-    ``near``: the fraction of walker frames from 0.6–1.2 m (see above). Returns the number
-    of frames in the set."""
+    ``near``: the fraction of walker frames from 0.6–1.2 m; ``hard``: the fraction of all
+    frames close up to a wall or box face (see above). Returns the number of frames in the
+    set."""
     from ..sim.camera import Artefacts
 
     out.mkdir(parents=True, exist_ok=True)
@@ -63,7 +73,9 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
         while done < frames:
             rng = np.random.default_rng([seed, world_n, 23])
             mi, wseed = int(rng.integers(len(loaded))), int(seed * 100_000 + world_n)
-            m, world = loaded[mi], walking_world(loaded[mi], wseed, rng)
+            m = loaded[mi]
+            boxes = random_obstacles(m, rng, int(rng.integers(2, 6))) if hard > 0 else []
+            world = walking_world(m, wseed, rng, obstacles=boxes)
             artefacts = Artefacts(noise=float(rng.uniform(0, 10)), blur=float(rng.uniform(0, 1.2)),
                                   colour_shift=float(rng.uniform(0, 10)),
                                   chroma_offset=int(rng.integers(0, 3)), dropout=0.0)
@@ -73,13 +85,15 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
                 while k < FRAMES_PER_WORLD and done < frames:
                     t += float(rng.uniform(0.3, 1.5))
                     world.advance_to(t)
-                    pose = _camera_pose(m, world, rng, near)
+                    close_up = hard > 0 and rng.random() < hard
+                    pose = close_up_pose(m, world, rng) if close_up else \
+                        _camera_pose(m, world, rng, near)
                     if pose is None:
                         continue
                     x, y, z, yaw = pose
                     pitch, roll = float(rng.normal(0, 4)), float(rng.normal(0, 3))
                     seen = world.person_views(x, y, z, yaw, pitch, roll)
-                    if near > 0 and any(v.distance < MIN_DISTANCE_M for v in seen):
+                    if (near > 0 or close_up) and any(v.distance < MIN_DISTANCE_M for v in seen):
                         continue
                     views = [v for v in seen
                              if v.visible and v.box[3] - v.box[1] >= MIN_BOX_H
@@ -101,7 +115,8 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
             fi.flush()
             fb.flush()
             world_n += 1
-    info = {"frames": done, "maps": maps, "seed": seed, "near": near, "width": 256, "height": 160}
+    info = {"frames": done, "maps": maps, "seed": seed, "near": near, "hard": hard,
+            "width": 256, "height": 160}
     (out / "info.json").write_text(json.dumps(info, indent=1))
     return done
 
@@ -129,6 +144,24 @@ def _camera_pose(m, world, rng, near: float = 0.0) -> tuple[float, float, float,
         return None
     along = math.degrees(math.atan2(by - ay, bx - ax)) + (180 if rng.random() < 0.5 else 0)
     return x, y, float(rng.uniform(0.4, 1.8)), along + float(rng.normal(0, 40))
+
+
+def close_up_pose(m, world, rng) -> tuple[float, float, float, float] | None:
+    """Close up to what is ahead: half the time in front of a box face (if the world has
+    boxes), else anywhere in a corridor facing any way, moved on along the camera's axis to
+    0.1–1.2 m from the wall or whatever else is on it; None when that place is taken."""
+    if world.obstacles and rng.random() < 0.5:
+        return facing_box_pose(m, world, rng)
+    x, y, z, yaw = free_pose(m, world, rng)
+    yaw = float(rng.uniform(-180.0, 180.0))
+    ahead = world.ranges(x, y, z, yaw)["front"]  # along the camera's axis, as it moves
+    if not math.isfinite(ahead) or ahead <= CLOSE_UP_M[0]:
+        return None
+    step = ahead - float(rng.uniform(CLOSE_UP_M[0], min(CLOSE_UP_M[1], ahead)))
+    x, y = x + step * math.cos(math.radians(yaw)), y + step * math.sin(math.radians(yaw))
+    if not m.is_free(x, y, margin=0.08) or world.collision(x, y, z):
+        return None
+    return x, y, z, yaw
 
 
 def _truncate(out: Path, frames: int) -> None:
