@@ -86,6 +86,15 @@ def _port(text: str) -> int:
     return value
 
 
+def _radio_address(text: str) -> int:
+    """An argparse type: a Crazyflie radio address, 10 hex digits (0x optional)."""
+    digits = text[2:] if text.lower().startswith("0x") else text
+    if len(digits) != 10 or any(c not in "0123456789abcdefABCDEF" for c in digits):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a radio address: 10 hex digits, "
+                                         f"e.g. E7E7E7E7E7")
+    return int(digits, 16)
+
+
 def _number(low: float, high: float, *, above_low: bool = False):
     """An argparse type: a number in [low, high], or (low, high] with ``above_low``."""
     def parse(text: str) -> float:
@@ -216,6 +225,28 @@ SIDE_PARALLAX_HELP = ("also measure the side windows' distances by how fast they
 NO_RELOCALISE_HELP = ("fly on the Flow deck's position estimate as it is (by default it is "
                       "corrected across each corridor from where the side windows see its "
                       "walls; docs/flight.md)")
+
+
+def cmd_scan(args) -> int:
+    from .drone import scan
+    from .errors import ConnectError
+
+    print("scanning for Crazyflies: Crazyradio, USB, UDP on 127.0.0.1:19850 onwards…",
+          flush=True)
+    found, radio = scan(args.address)
+    for uri, info in found:
+        print(f"  {uri}" + (f"  ({info})" if info else ""))
+    if found:
+        print(f"fly it: groundstation fly --to PLACE --uri {found[0][0]}")
+    if args.json:
+        print(json.dumps({"found": [{"uri": u, "info": i} for u, i in found],
+                          "crazyradio": radio}))
+    if not found:
+        hint = "switch the Crazyflie on" + ("" if radio else
+                                            " and plug in the Crazyradio PA (none was found)")
+        raise ConnectError(f"no Crazyflie found: {hint}, or give --address if yours is not "
+                           f"E7E7E7E7E7; a simulated one: `groundstation sim serve`")
+    return 0
 
 
 def cmd_route(args) -> int:
@@ -970,6 +1001,16 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--battery", type=_fraction, default=1.0,
                        help="battery charge at power-on, 0-1 (default 1.0)")
     serve.set_defaults(func=cmd_sim_serve)
+
+    scan = sub.add_parser("scan", help="list the Crazyflies the radio (or UDP) reaches",
+                          description="Scan with cflib for Crazyflies: every channel and data "
+                                      "rate of a Crazyradio PA, USB, and UDP peers on "
+                                      "127.0.0.1:19850 onwards (`groundstation sim serve`, "
+                                      "CrazySim). Prints each URI, for --uri.")
+    scan.add_argument("--address", type=_radio_address, default=None, metavar="HEX",
+                      help="the drone's radio address, e.g. E7E7E7E7E7 (cflib's default)")
+    scan.add_argument("--json", action="store_true", help="last line: one JSON object")
+    scan.set_defaults(func=cmd_scan)
 
     route = sub.add_parser("route", help="print the shortest route to a place",
                            description="Dijkstra over the map's corridors (Euclidean lengths). "

@@ -68,6 +68,21 @@ def _toc_cache_dir() -> str | None:
         return None
 
 
+def scan(address: int | None = None) -> tuple[list[tuple[str, str]], bool]:
+    """The Crazyflies cflib can reach: a Crazyradio's channels (at ``address``, default
+    E7E7E7E7E7), USB, and UDP peers on 127.0.0.1:19850 onwards (``sim serve``, CrazySim).
+    Returns ([(uri, what cflib says about it)], whether a Crazyradio was found)."""
+    import io
+
+    import cflib.crtp
+
+    cflib.crtp.init_drivers()
+    said = io.StringIO()
+    with contextlib.redirect_stdout(said):  # cflib prints its "no dongle" to stdout
+        found = cflib.crtp.scan_interfaces(address)
+    return [(uri, info) for uri, info in found], "Cannot find a Crazyradio" not in said.getvalue()
+
+
 def _first_line(msg: str) -> str:
     return (msg or "unknown error").strip().splitlines()[0]
 

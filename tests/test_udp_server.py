@@ -114,3 +114,31 @@ def test_serve_a_map_world_the_multiranger_sees_its_walls():
     finally:
         proc.terminate()
         proc.wait(timeout=10)
+
+
+def test_groundstation_scan_lists_a_served_drone_and_says_what_to_do_without_one(capsys):
+    import json
+
+    from groundstation.cli import main
+    sim = SimCrazyflie(seed=3)
+    for port in range(19850, 19860):  # where cflib's UDP driver looks
+        try:
+            server = UdpServer([sim], port=port).start()
+            break
+        except OSError:
+            continue
+    else:
+        pytest.skip("no free UDP port in 19850-19859")
+    try:
+        assert main(["scan", "--json"]) == 0
+        out = capsys.readouterr().out.strip().splitlines()
+        assert f"udp://127.0.0.1:{port}" in [f["uri"] for f in json.loads(out[-1])["found"]]
+        assert f"--uri udp://127.0.0.1:" in out[-2]
+    finally:
+        server.close()
+    assert main(["scan"]) == 3  # nothing there now: the exit code of "no connection"
+    err = capsys.readouterr().err
+    assert "no Crazyflie found" in err and "sim serve" in err and err.count("\n") == 1
+    with pytest.raises(SystemExit) as bad:
+        main(["scan", "--address", "E7E7"])
+    assert bad.value.code == 2 and "10 hex digits" in capsys.readouterr().err
