@@ -35,6 +35,17 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _scale(text: str) -> float:
+    """Pixels a metre for a map picture: 5 to 200."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 5 <= value <= 200:
+        raise argparse.ArgumentTypeError(f"{value:g}: give 5 to 200 pixels a metre")
+    return value
+
+
 def _mission_numbers(text: str) -> list[int]:
     """``--only 42,58``: mission numbers, 1 or more, comma-separated."""
     return [_positive_int(part) for part in text.split(",")]
@@ -266,10 +277,24 @@ def cmd_route(args) -> int:
     return 0
 
 
-def cmd_map_generate(args) -> int:
+def _write_whole(out, data: bytes, what: str) -> None:
+    """Write ``data`` to ``out`` through a temporary file: nothing half-written stays."""
     import os
     from pathlib import Path
 
+    out = Path(out)
+    tmp = out.with_name(out.name + ".tmp")
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, out)
+    except OSError as e:
+        if tmp.parent.exists():
+            tmp.unlink(missing_ok=True)
+        raise UsageError(f"{out}: cannot write the {what} ({e.strerror}); pick a writable "
+                         f"path") from None
+
+
+def cmd_map_generate(args) -> int:
     import yaml
 
     from .mapgen import generate
@@ -280,20 +305,44 @@ def cmd_map_generate(args) -> int:
                          "with 0.8 ≤ LO ≤ HI ≤ 20")
     doc = generate(args.seed, args.places, widths=tuple(args.widths) if args.widths else None)
     m = parse_map(doc, args.out)
-    out = Path(args.out)
-    tmp = out.with_name(out.name + ".tmp")
-    try:
-        tmp.write_text(yaml.safe_dump(doc, sort_keys=False, width=100, default_flow_style=None))
-        os.replace(tmp, out)
-    except OSError as e:
-        if tmp.parent.exists():
-            tmp.unlink(missing_ok=True)  # nothing half-written stays
-        raise UsageError(f"{out}: cannot write the map ({e.strerror}); pick a writable "
-                         f"path") from None
+    text = yaml.safe_dump(doc, sort_keys=False, width=100, default_flow_style=None)
+    _write_whole(args.out, text.encode(), "map")
     length = sum(c.length for c in m.corridors)
-    print(f"{out}: {m.name}, {len(m.places)} places, {len(m.corridors)} corridors "
+    print(f"{args.out}: {m.name}, {len(m.places)} places, {len(m.corridors)} corridors "
           f"({length:.0f} m), ceiling {m.ceiling} m, {len(m.people)} walkers")
     return 0
+
+
+def cmd_map_check(args) -> int:
+    import json
+
+    from .mapcheck import check, summary
+    from .maps import load_map
+
+    m = load_map(args.map)
+    if args.png and not args.png.lower().endswith(".png"):
+        raise UsageError(f"--png {args.png}: give a file name ending in .png")
+    found = check(m)
+    problems = [f for f in found if f.problem]
+    print(summary(m))
+    for f in found:
+        print(f"  {'problem' if f.problem else 'note'}: {f.text}")
+    if args.png:
+        import cv2
+
+        from .mapdraw import draw_plan
+
+        ok, png = cv2.imencode(".png", draw_plan(m, args.scale, [f.at for f in found if f.at]))
+        _write_whole(args.png, png.tobytes(), "picture")
+        print(f"  picture: {args.png}")
+    print(f"{m.source}: {len(problems)} problems, {len(found) - len(problems)} notes" +
+          ("" if problems else "; ready to fly"))
+    if args.json:
+        print(json.dumps({"map": m.source, "name": m.name, "places": len(m.places),
+                          "corridors": len(m.corridors),
+                          "problems": [f.text for f in problems],
+                          "notes": [f.text for f in found if not f.problem]}))
+    return 2 if problems else 0
 
 
 # ---------------------------------------------------------------------- fly
@@ -1036,6 +1085,21 @@ def build_parser() -> argparse.ArgumentParser:
                       help="corridor widths drawn from LO..HI m (default: 1.2–3 m as in "
                            "buildings; 4 7 makes halls, for heading crops seen from the side)")
     mgen.set_defaults(func=cmd_map_generate)
+    mcheck = map_sub.add_parser(
+        "check", help="check a map file of your building before flying it",
+        description="Load a map as fly does, then look for what only shows in the air: "
+                    "places no corridor reaches, corridors that cross with no place where "
+                    "they meet, a place halfway along a corridor that does not stop there, "
+                    "boxes that block the way or sit on a place; and notes (corridors too "
+                    "narrow to steer round anything, boxes under the cruise height). --png "
+                    "draws it with the places named and the findings ringed. Exit 2 when "
+                    "there is a problem.")
+    mcheck.add_argument("map", metavar="FILE", help="the map file (or a shipped map's name)")
+    mcheck.add_argument("--png", metavar="FILE", help="also draw the map to this PNG")
+    mcheck.add_argument("--scale", type=_scale, default=40.0,
+                        help="pixels a metre in the picture (default 40)")
+    mcheck.add_argument("--json", action="store_true", help="last line: one JSON object")
+    mcheck.set_defaults(func=cmd_map_check)
 
     fly = sub.add_parser(
         "fly", help="fly to a place on the map",

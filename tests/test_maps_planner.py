@@ -234,3 +234,83 @@ def test_clearance_is_the_distance_to_the_nearest_wall_and_agrees_with_is_free()
         lo_x, lo_y, hi_x, hi_y = m.bounds()
         xs, ys = rng.uniform(lo_x - 1, hi_x + 1, 500), rng.uniform(lo_y - 1, hi_y + 1, 500)
         assert list(m.clearances(xs, ys)) == [m.clearance(x, y) for x, y in zip(xs, ys)]
+
+
+# ---------------------------------------------------------------------- map check
+FLAWED = {
+    "name": "flawed", "cruise_height": 1.0,
+    "places": [{"id": "a", "xy": [0, 0]}, {"id": "b", "xy": [10, 0]},
+               {"id": "mid", "xy": [5, 0]},               # on a–b, not one of its ends
+               {"id": "c", "xy": [7, -4]}, {"id": "d", "xy": [7, 4]},   # c–d crosses a–b
+               {"id": "e", "xy": [30, 0]}, {"id": "f", "xy": [34, 0]}],  # an island
+    "corridors": [{"between": ["a", "b"], "width": 2.0},
+                  {"between": ["c", "d"], "width": 1.0},
+                  {"between": ["e", "f"], "width": 2.0},
+                  {"between": ["a", "c"], "width": 1.4},
+                  {"between": ["mid", "a"], "width": 1.4}],
+    "obstacles": [{"box": {"min": [2.0, -0.9], "max": [2.6, 0.8]}, "height": 1.5},  # 0.2 m left
+                  {"box": {"min": [9.8, 0.1], "max": [10.1, 0.4]}, "height": 1.5},  # at b
+                  {"box": {"min": [3.5, 0.3], "max": [3.9, 0.9]}, "height": 0.5}],  # low
+}
+
+
+def test_map_check_finds_what_only_shows_in_the_air():
+    from groundstation.mapcheck import check
+    found = check(parse_map(FLAWED))
+    problems = [f.text for f in found if f.problem]
+    notes = [f.text for f in found if not f.problem]
+    assert len(problems) == 5, problems
+    assert problems[0].startswith("places e, f: no corridor joins them to 'a'")
+    assert any("corridors[0] (a–b) and corridors[1] (c–d) cross at (7.0, 0.0)" in t
+               for t in problems)
+    assert any("corridors[0] (a–b) runs through place 'mid'" in t for t in problems)
+    assert any(t.startswith("obstacles[0]: leaves 0.20 m free") for t in problems)
+    assert any(t.startswith("obstacles[1]: within 0.3 m of place 'b'") for t in problems)
+    assert len(notes) == 2
+    assert any(t.startswith("obstacles[2]: 0.5 m high") for t in notes)
+    assert any(t.startswith("corridors[1] (c–d): 1 m wide, under 1.2 m") for t in notes)
+    assert all(f.at is not None for f in found)
+    # Mended, each finding goes: the island joined, the crossing a place, mid an end of
+    # both halves of a–b, the boxes moved to a wall.
+    fixed = yaml.safe_load(yaml.safe_dump(FLAWED))
+    fixed["places"].append({"id": "x", "xy": [7, 0]})
+    fixed["corridors"] = [{"between": p, "width": w} for p, w in (
+        (["a", "mid"], 2.0), (["mid", "x"], 2.0), (["x", "b"], 2.0), (["c", "x"], 1.4),
+        (["x", "d"], 1.4), (["b", "e"], 2.0), (["e", "f"], 2.0), (["a", "c"], 1.4))]
+    fixed["obstacles"] = [{"box": {"min": [2.0, -0.9], "max": [2.6, -0.4]}, "height": 1.5}]
+    assert check(parse_map(fixed)) == []
+
+
+def test_map_check_passes_the_shipped_and_generated_maps():
+    from groundstation.mapcheck import check
+    from groundstation.mapgen import generated_map
+    for path in sorted(SHIPPED_MAPS.glob("*.yaml")):
+        assert check(load_map(path)) == [], path
+    for seed in range(6):
+        assert check(generated_map(seed)) == [], seed
+
+
+def test_map_check_command_exits_2_on_a_problem_and_draws_the_map(tmp_path, capsys):
+    import json
+
+    import cv2
+    path = tmp_path / "flawed.yaml"
+    path.write_text(yaml.safe_dump(FLAWED))
+    png = tmp_path / "flawed.png"
+    assert main(["map", "check", str(path), "--png", str(png), "--json"]) == 2
+    out = capsys.readouterr().out.splitlines()
+    report = json.loads(out[-1])
+    assert len(report["problems"]) == 5 and len(report["notes"]) == 2
+    assert out[-2] == f"{path}: 5 problems, 2 notes"
+    img = cv2.imread(str(png))
+    # 40 px a metre: the map's 36 m (corridor ends padded by their widths) plus the margins.
+    assert img.shape[1] == int((34 + 2 - (0 - 2)) * 40) + 40
+    assert img[20:-30].min() < 80 and img.max() > 200  # walls and free floor both drawn
+    assert main(["map", "check", "lab", "--png", str(tmp_path / "lab.png")]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].endswith("0 problems, 0 notes; ready to fly")
+    # Bad output paths: one line, exit 2, nothing written.
+    assert main(["map", "check", "lab", "--png", str(tmp_path / "lab.jpg")]) == 2
+    assert main(["map", "check", "lab", "--png", str(tmp_path / "no" / "lab.png")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert "give a file name ending in .png" in err[0] and "cannot write the picture" in err[1]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["flawed.png", "flawed.yaml", "lab.png"]

@@ -226,33 +226,13 @@ def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
     walk (orange, a dot where they were at the end), drawn with OpenCV."""
     import cv2
 
+    from ..mapdraw import draw
     from ..maps import load_map
     from ..planner import plan
 
     m = load_map(o.mission.map)
-    x0, y0, x1, y1 = m.bounds()
-    w, h = int((x1 - x0) * scale) + 40, int((y1 - y0) * scale) + 70
-    img = np.full((h, w, 3), 70, np.uint8)
-
-    def px(x, y):
-        return int(20 + (x - x0) * scale), int(h - 20 - (y - y0) * scale)
-
-    for c in m.corridors:
-        (ax, ay), (bx, by) = c.ends
-        length = max(math.dist(c.ends[0], c.ends[1]), 1e-9)
-        ux, uy = (bx - ax) / length, (by - ay) / length
-        nx, ny, hw = -uy, ux, c.width / 2
-        pts = [(x - sx * ux * hw + side * nx * hw, y - sx * uy * hw + side * ny * hw)
-               for (x, y, sx), side in (((ax, ay, 1), 1), ((bx, by, -1), 1),
-                                        ((bx, by, -1), -1), ((ax, ay, 1), -1))]
-        cv2.fillPoly(img, [np.array([px(*p) for p in pts], np.int32)], (235, 235, 235))
-    for r in m.rooms:
-        cx, cy, sx, sy = *r.center, *r.size
-        cv2.rectangle(img, px(cx - sx / 2, cy - sy / 2), px(cx + sx / 2, cy + sy / 2),
-                      (235, 235, 235), -1)
-    for ob in [*([o_[0], o_[1], o_[2], o_[3]] for o_ in o.mission.obstacles),
-               *([b.min[0], b.min[1], b.max[0], b.max[1]] for b in m.obstacles)]:
-        cv2.rectangle(img, px(ob[0], ob[1]), px(ob[2], ob[3]), (60, 60, 160), -1)
+    img, px = draw(m, scale, boxes=[tuple(b[:4]) for b in o.mission.obstacles])
+    h = img.shape[0]
     route = plan(m, o.mission.goal, o.mission.start)
     cv2.polylines(img, [np.array([px(*p.xy) for p in route.places], np.int32)], False,
                   (200, 170, 120), 1)
@@ -270,7 +250,7 @@ def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
     cv2.circle(img, px(*route.places[0].xy), 5, (0, 160, 0), -1)
     cv2.circle(img, px(*route.places[-1].xy), 5, (0, 0, 220), -1)
     cv2.putText(img, f"mission {o.mission.index}: {o.mission.start} -> {o.mission.goal}: "
-                     f"{o.cause}"[:110], (10, h - 45 if h > 90 else 15),
+                     f"{o.cause}"[:110], (10, h - 20),
                 cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1)
     cv2.imwrite(str(path), img)
 
