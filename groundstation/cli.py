@@ -906,6 +906,14 @@ def cmd_recording_show(args) -> int:
     return 0
 
 
+def cmd_recording_video(args) -> int:
+    from .overlay import write
+
+    n = write(args.folder, args.out, args.scale, progress=lambda line: print(line, flush=True))
+    print(f"{args.out}: {n} frames annotated")
+    return 0
+
+
 def cmd_model_check(args) -> int:
     from .perception import checkpoint
 
@@ -1514,6 +1522,20 @@ def build_parser() -> argparse.ArgumentParser:
                        help="only the last N messages")
     rshow.add_argument("--json", action="store_true", help="one JSON object")
     rshow.set_defaults(func=cmd_recording_show)
+    rvideo = rec_sub.add_parser(
+        "video", help="the recorded video with what the ground station knew on each frame",
+        description="Write a copy of the recording's video with, on each frame, the three "
+                    "obstacle windows' readings as coloured bars (danger red, decision amber, "
+                    "safe green; the simulator's truth beside them in dry runs), the followed "
+                    "person's box, range and heading, and below it the time, the position "
+                    "estimate, the setpoint in force and the latest progress line: why the "
+                    "drone did what it did, frame by frame.")
+    rvideo.add_argument("folder", metavar="DIR", help="the folder given to --record")
+    rvideo.add_argument("--out", required=True, metavar="FILE",
+                        help="the video to write: .avi (MJPG) or .mp4 (mp4v)")
+    rvideo.add_argument("--scale", type=int, choices=(1, 2, 3, 4), default=3,
+                        help="how many times larger than the recorded frames (default 3)")
+    rvideo.set_defaults(func=cmd_recording_video)
 
     camera_sub = _group(sub, "camera", "check a camera", "CAMERACOMMAND")
     ccheck = camera_sub.add_parser(

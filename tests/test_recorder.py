@@ -295,3 +295,51 @@ def test_windows_without_a_label_count_nowhere():
     masked = evaluate_predictions(pred, y, disc)
     assert masked["windows"] == 7 and masked["danger_f1"] == full["danger_f1"] == 1.0
     assert masked["decision_rmse_m"] == pytest.approx(full["decision_rmse_m"])
+
+
+def test_recording_video_draws_each_frames_own_readings_in_their_zone_colours(recorded, tmp_path,
+                                                                               capsys):
+    from groundstation.overlay import STRIP_PX
+    folder = recorded[0]
+    out = tmp_path / "annotated.avi"
+    assert cli.main(["recording", "video", str(folder), "--out", str(out), "--scale", "2"]) == 0
+    frames = rows(folder, "frames")
+    assert capsys.readouterr().out.splitlines()[-1] == f"{out}: {len(frames)} frames annotated"
+    # Each frame's reading is the one stamped with that frame's time: the bar over the centre
+    # window, at its right end (clear of the text), has the reading's zone colour.
+    centre = {r["t"]: float(r["centre"]) for r in rows(folder, "distances")}
+    cap = cv2.VideoCapture(str(out))
+    zones, n = [], 0
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            break
+        assert img.shape == (160 * 2 + STRIP_PX, 256 * 2, 3)
+        t = frames[n]["t"]
+        n += 1
+        if t not in centre:
+            continue
+        b, g, r = (int(v) for v in img[4 + 22 + 9, 3 * 512 // 4 - 8])
+        zone = "danger" if centre[t] < 0.5 else "safe" if centre[t] >= 2.0 else "decision"
+        seen = ("danger" if r > 150 and g < 90 else "decision" if r > 150 and g > 120
+                else "safe" if g > 130 and r < 110 else "none")
+        zones.append((zone, seen))
+    assert n == len(frames) and len(zones) >= len(frames) - 1
+    assert all(z == s for z, s in zones), [z for z in zones if z[0] != z[1]][:5]
+    assert {z for z, _ in zones} >= {"decision", "safe"}  # the flight past the box shows both
+    assert not any(p.name.endswith(".part.avi") for p in tmp_path.iterdir())
+
+
+def test_recording_video_refuses_what_it_cannot_make_in_one_line(recorded, tmp_path, capsys):
+    folder = recorded[0]
+    assert cli.main(["recording", "video", str(folder), "--out", str(tmp_path / "a.gif")]) == 2
+    bare = tmp_path / "bare"
+    FlightRecorder(bare, {"kind": "fly"}).open().finish("landed")  # no camera, no video
+    assert cli.main(["recording", "video", str(bare), "--out", str(tmp_path / "b.avi")]) == 2
+    assert cli.main(["recording", "video", str(folder), "--out",
+                     str(tmp_path / "no" / "such" / "c.avi")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 3
+    assert "give a .avi (MJPG) or .mp4" in err[0] and "no video.avi" in err[1]
+    assert "cannot write a video there" in err[2]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bare"]
