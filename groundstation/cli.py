@@ -219,6 +219,9 @@ def cmd_sim_serve(args) -> int:
 
 # ---------------------------------------------------------------------- route
 DEFAULT_MAP = "maps/lab.yaml"
+VIEW_HELP = ("watch the flight in a browser: the camera with the obstacle readings, the "
+             "person track, the estimate, the setpoint and the messages drawn on it, at "
+             "http://127.0.0.1:PORT/view.mjpg (HOST 0.0.0.0: from other machines too)")
 RECORD_HELP = ("keep the flight in DIR (a new folder): the camera's video, the position "
                "estimate, the obstacle readings, the setpoints sent and the messages, each "
                "with its time, and the outcome; `groundstation recording show DIR` sums it up")
@@ -379,13 +382,22 @@ def _say(line: str) -> None:
 
 @contextlib.contextmanager
 def _recording(args, info: dict):
-    """``--record DIR``: (the FlightRecorder, a progress that also records each line), else
-    (None, print). The outcome goes into the recording as the flight ends."""
+    """``--record DIR`` and ``--view PORT``: (what watches the flight's streams — the
+    FlightRecorder, the LiveView, both or None — and a progress that also records and shows
+    each line). The outcome goes into the recording as the flight ends."""
+    from .liveview import Both, LiveView, parse_address
     from .recorder import maybe_recording
-    with maybe_recording(args.record, info) as rec:
+
+    address = parse_address(args.view) if getattr(args, "view", None) else None
+    with maybe_recording(args.record, info) as rec, \
+            (LiveView(*address) if address else contextlib.nullcontext()) as view:
+        say = rec.tee(_say) if rec is not None else _say
         if rec is not None:
             _say(f"recording the flight into {rec.folder}/")
-        yield rec, rec.tee(_say) if rec is not None else _say
+        if view is not None:
+            _say(f"live view: open {view.url} in a browser")
+            say = view.tee(say)
+        yield Both(rec, view), say
 
 
 SHIPPED_MODEL = "models/nsidora.pt"
@@ -1171,6 +1183,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="give up and land after this many seconds of flight "
                           "(default 30 s + 3× the cruise time of the route)")
     fly.add_argument("--record", metavar="DIR", help=RECORD_HELP)
+    fly.add_argument("--view", metavar="[HOST:]PORT", help=VIEW_HELP)
     fly.add_argument("--multiranger", action="store_true",
                      help="dry runs: the simulated drone carries a Multi-ranger deck (its five "
                           "ranges are logged, and kept by --record: the centre window's label "
@@ -1229,6 +1242,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="dry runs: at wall-clock pace instead of simulated time")
     follow.add_argument("--json", action="store_true", help="last line: one JSON object")
     follow.add_argument("--record", metavar="DIR", help=RECORD_HELP)
+    follow.add_argument("--view", metavar="[HOST:]PORT", help=VIEW_HELP)
     follow.set_defaults(func=cmd_follow)
 
     dataset_sub = _group(sub, "dataset", "make training data in the simulator", "KIND")

@@ -1,0 +1,193 @@
+"""The flight as it happens, in a browser: ``fly … --view 8090`` and ``follow … --view 8090``
+serve the camera with what the ground station knows drawn on each frame (the obstacle
+windows in their zone colours, the followed person's box and heading, the position estimate,
+the setpoint in force, the latest message: ``overlay.draw_frame``, as `recording video` draws
+a recorded flight) at ``http://127.0.0.1:8090/view.mjpg``.
+
+Each frame is drawn with the readings known when it arrived (so one frame behind the
+picture: the obstacle network reads a frame after it comes). Drawing and encoding run on a
+thread of their own that takes only the newest frame, so a slow viewer or a busy machine
+drops pictures, never setpoints; the view sets no timers (a dry run on the simulated clock
+flies the same with and without it).
+"""
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import queue
+import threading
+import time
+from typing import Callable
+
+import cv2
+
+from .errors import UsageError
+from .mjpeg import MjpegServer
+from .overlay import draw_frame
+
+PATH = "/view.mjpg"
+SCALE = 2  # the camera's 256×160 shown at 512×320: legible, and cheap to encode
+QUALITY = 80
+
+
+class Snapshot:
+    """One stream's newest value as ``overlay.draw_frame`` reads a recorded stream."""
+
+    def __init__(self, row: dict | None):
+        self.row = row
+
+    def at(self, t: float, within: float = math.inf) -> dict | None:
+        return self.row if self.row is not None and t - self.row["t"] <= within else None
+
+
+def _rows(distances, track, pose, setpoint, event) -> dict[str, Snapshot]:
+    rows = {
+        "distances": distances and {"t": distances.t, "left": distances.left,
+                                    "centre": distances.centre, "right": distances.right},
+        "people": track and {"t": track.t, "id": track.id, "seen": "1" if track.seen else "0",
+                             **dict(zip(("x0", "y0", "x1", "y1"), track.box)),
+                             "range_m": track.range_m,
+                             "heading_deg": None if track.heading is None
+                             else math.degrees(track.heading)},
+        "pose": pose and {"t": pose.t, "x": pose.x, "y": pose.y, "z": pose.z, "yaw": pose.yaw},
+        "setpoints": setpoint and {"t": setpoint.t, "vx": setpoint.vx, "vy": setpoint.vy,
+                                   "yaw_rate": setpoint.yaw_rate},
+        "events": event and {"t": event[0], "line": event[1]},
+    }
+    return {k: Snapshot(v or None) for k, v in rows.items()}
+
+
+class Both:
+    """What watches one flight — a FlightRecorder, a LiveView, either or neither — as one
+    (``start``/``stop`` as the flight calls them); falsy when there is none."""
+
+    def __init__(self, *watchers):
+        self.watchers = [w for w in watchers if w is not None]
+
+    def __bool__(self) -> bool:
+        return bool(self.watchers)
+
+    def start(self, *args, **kwargs) -> None:
+        for w in self.watchers:
+            w.start(*args, **kwargs)
+
+    async def stop(self) -> None:
+        for w in self.watchers:
+            await w.stop()
+
+
+def parse_address(text: str) -> tuple[str, int]:
+    """``--view`` as PORT or HOST:PORT (default host 127.0.0.1: this machine only)."""
+    host, _, port = text.rpartition(":")
+    try:
+        p = int(port)
+    except ValueError:
+        p = -1
+    if not 1 <= p <= 65535:
+        raise UsageError(f"--view {text}: give a port (e.g. 8090) or HOST:PORT "
+                         f"(0.0.0.0:8090 to watch from another machine)")
+    return host or "127.0.0.1", p
+
+
+class LiveView:
+    """``open()`` binds the port (a one-line error when it is taken); the flight calls
+    :meth:`start` with its streams and :meth:`stop` as it ends; :meth:`close` frees the port."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 0):
+        self.host, self.port = host, port
+        self.server: MjpegServer | None = None
+        self.drawn = 0
+        self._event: tuple[float, str] | None = None
+        self._queue: queue.Queue = queue.Queue(maxsize=1)
+        self._thread: threading.Thread | None = None
+        self._task: asyncio.Task | None = None
+
+    @property
+    def url(self) -> str:
+        return self.server.url if self.server else ""
+
+    def open(self) -> "LiveView":
+        try:
+            self.server = MjpegServer(PATH, self.host, self.port).start()
+        except OSError as e:
+            raise UsageError(f"--view {self.host}:{self.port}: cannot serve there "
+                             f"({e.strerror}); pick another port") from None
+        self._thread = threading.Thread(target=self._draw, name="live-view", daemon=True)
+        self._thread.start()
+        return self
+
+    def __enter__(self) -> "LiveView":
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def event(self, line: str) -> None:
+        with contextlib.suppress(RuntimeError):  # no loop: a line before the flight
+            self._event = (asyncio.get_running_loop().time(), line)
+            return
+        self._event = (time.monotonic(), line)
+
+    def tee(self, progress: Callable[[str], None]) -> Callable[[str], None]:
+        def both(line: str) -> None:
+            progress(line)
+            self.event(line)
+        return both
+
+    def start(self, camera, telemetry, distances=None, setpoints=None, tracks=None, *,
+              progress: Callable[[str], None] = print) -> None:
+        """Show the flight's streams from now on (on the running loop)."""
+        self._task = asyncio.create_task(
+            self._watch(camera.frames, telemetry, distances, setpoints, tracks),
+            name="live-view")
+
+    async def _watch(self, frames, telemetry, distances, setpoints, tracks) -> None:
+        async for frame in frames:
+            if frame is None:
+                continue
+            truth = frame.truth
+            snap = _rows(distances.value if distances else None,
+                         tracks.value if tracks else None, telemetry.pose_channel.value,
+                         setpoints.value if setpoints else None, self._event)
+            item = (frame.image, frame.t, snap,
+                    (truth.left, truth.centre, truth.right) if truth else (None,) * 3)
+            with contextlib.suppress(queue.Empty):
+                self._queue.get_nowait()  # the viewer is behind: only the newest counts
+            with contextlib.suppress(queue.Full):
+                self._queue.put_nowait(item)
+
+    def _draw(self) -> None:
+        t0 = None
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            image, t, snap, truth = item
+            t0 = t if t0 is None else t0
+            try:
+                picture = draw_frame(image, t, t0, snap, truth, SCALE)
+                ok, jpeg = cv2.imencode(".jpg", picture, [cv2.IMWRITE_JPEG_QUALITY, QUALITY])
+            except Exception as exc:  # noqa: BLE001 - the view is not flight-critical
+                self.server.end(f"the live view stopped: {exc.__class__.__name__}: {exc}")
+                return
+            if ok:
+                self.server.publish(jpeg.tobytes())
+                self.drawn += 1
+
+    async def stop(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(BaseException):
+                await self._task
+            self._task = None
+
+    def close(self) -> None:
+        if self._thread is not None:
+            with contextlib.suppress(queue.Empty):
+                self._queue.get_nowait()
+            self._queue.put(None)
+            self._thread.join(timeout=2)
+            self._thread = None
+        if self.server is not None:
+            self.server.close()
