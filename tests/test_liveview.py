@@ -5,7 +5,6 @@ import urllib.request
 
 import cv2
 import numpy as np
-import pytest
 
 from groundstation import cli
 from groundstation.liveview import Both, LiveView, parse_address
@@ -60,3 +59,18 @@ def test_a_viewed_dry_run_flies_as_unviewed_and_shows_its_readings():
 
     assert sum(map(bars_in_zone_colours, pictures)) >= 0.8 * len(pictures)
     assert all(img[320:].max() > 150 for img in pictures)  # text in the strip
+
+
+def test_view_addresses_are_a_port_or_host_and_port(capsys):
+    assert parse_address("8090") == ("127.0.0.1", 8090)
+    assert parse_address("0.0.0.0:8091") == ("0.0.0.0", 8091)
+    assert not Both(None, None) and Both(None, object())
+    for bad in ("abc", "70000", "host:"):
+        assert cli.main(["fly", "--to", "room235", "--dry-run", "--view", bad]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 3 and all("give a port (e.g. 8090) or HOST:PORT" in e for e in err)
+    with LiveView(port=0) as taken:
+        port = int(taken.url.split(":")[2].split("/")[0])
+        assert cli.main(["fly", "--to", "room235", "--dry-run", "--view", str(port)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--view 127.0.0.1:{port}: cannot serve there" in err
