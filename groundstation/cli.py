@@ -926,6 +926,25 @@ def cmd_recording_video(args) -> int:
     return 0
 
 
+def cmd_doctor(args) -> int:
+    from .doctor import run
+
+    marks = {"ok": "ok  ", "note": "note", "fail": "FAIL"}
+    if not args.json:
+        print("groundstation doctor: what this machine has for flying (about 10 s)")
+    found = run(progress=None if args.json else
+                lambda f: print(f"  {marks[f.level]}  {f.name}: {f.text}", flush=True))
+    fails = [f for f in found if f.level == "fail"]
+    notes = [f for f in found if f.level == "note"]
+    if args.json:
+        print(json.dumps({"ok": not fails, "checks": [f.__dict__ for f in found]}))
+    else:
+        print(f"{len(found) - len(fails) - len(notes)} ok, {len(notes)} notes, {len(fails)} "
+              f"failed" + ("" if fails else ": ready for dry runs" +
+                           (" and real flights" if not notes else "")))
+    return 1 if fails else 0
+
+
 def cmd_model_check(args) -> int:
     from .perception import checkpoint
 
@@ -1090,6 +1109,17 @@ def build_parser() -> argparse.ArgumentParser:
     route.add_argument("--map", default=DEFAULT_MAP, metavar="FILE",
                        help=f"corridor map (default {DEFAULT_MAP})")
     route.set_defaults(func=cmd_route)
+
+    doctor = sub.add_parser(
+        "doctor", help="check this machine: models, runtimes, video, simulator, radio",
+        description="Check what flying needs on this machine: Python and the packages, the "
+                    "shipped models (loaded as flights load them) and how fast they run, "
+                    "OpenCV's video (FFmpeg, an MJPG round trip, HOG), MuJoCo's offscreen "
+                    "rendering for dry runs, a Crazyradio on USB and video devices for real "
+                    "flights. Each line says ok, note (only some flights need it) or FAIL, "
+                    "with what to do. Exit 1 when something fails.")
+    doctor.add_argument("--json", action="store_true", help="one JSON object")
+    doctor.set_defaults(func=cmd_doctor)
 
     map_sub = _group(sub, "map", "corridor maps", "MAPCOMMAND")
     mgen = map_sub.add_parser(
