@@ -242,7 +242,7 @@ NO_RELOCALISE_HELP = ("fly on the Flow deck's position estimate as it is (by def
 
 
 def cmd_scan(args) -> int:
-    from .drone import scan
+    from .drone import scan, usb_problem
     from .errors import ConnectError
 
     print("scanning for Crazyflies: Crazyradio, USB, UDP on 127.0.0.1:19850 onwards…",
@@ -258,6 +258,8 @@ def cmd_scan(args) -> int:
     if not found:
         hint = "switch the Crazyflie on" + ("" if radio else
                                             " and plug in the Crazyradio PA (none was found)")
+        if not radio and (usb := usb_problem()):
+            hint = f"no Crazyradio can be seen: {usb}"
         raise ConnectError(f"no Crazyflie found: {hint}, or give --address if yours is not "
                            f"E7E7E7E7E7; a simulated one: `groundstation sim serve`")
     return 0

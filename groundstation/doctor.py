@@ -151,13 +151,12 @@ def simulator() -> Finding:
 
 
 def crazyradio() -> Finding:
-    try:
-        import usb.core
-        found = usb.core.find(idVendor=0x1915, idProduct=0x7777)
-    except Exception as exc:  # noqa: BLE001 - no libusb is a finding, not a crash
-        return Finding("crazyradio", "note", f"cannot look at USB ({exc.__class__.__name__}): "
-                       f"install libusb-1.0 (Debian: libusb-1.0-0) for the Crazyradio")
-    if found is None:
+    from .drone import usb_backend, usb_problem
+    if problem := usb_problem():
+        return Finding("crazyradio", "note", f"{problem}, for the Crazyradio (dry runs do not "
+                                             f"need it)")
+    import usb.core
+    if usb.core.find(idVendor=0x1915, idProduct=0x7777, backend=usb_backend()) is None:
         return Finding("crazyradio", "note", "none on USB (real flights need one; dry runs do "
                                              "not): plug it in, and on Linux add the udev rule "
                                              "(docs/real-drone.md)")

@@ -83,6 +83,30 @@ def scan(address: int | None = None) -> tuple[list[tuple[str, str]], bool]:
     return [(uri, info) for uri, info in found], "Cannot find a Crazyradio" not in said.getvalue()
 
 
+def usb_backend():
+    """pyusb's libusb backend as cflib finds it (the libusb that ships in ``libusb-package``,
+    else the system's), or None."""
+    try:
+        import libusb_package
+        backend = libusb_package.get_libusb1_backend()
+    except ImportError:
+        backend = None
+    if backend is None:
+        import usb.backend.libusb1
+        backend = usb.backend.libusb1.get_backend()
+    return backend
+
+
+def usb_problem() -> str | None:
+    """Why no Crazyradio can be seen on USB whatever is plugged in, or None."""
+    try:
+        if usb_backend() is None:
+            return "pyusb finds no libusb: install libusb-1.0 (Debian: libusb-1.0-0)"
+    except ImportError:
+        return "pyusb is missing: reinstall cflib (`python3 -m pip install -e .`)"
+    return None
+
+
 def _first_line(msg: str) -> str:
     return (msg or "unknown error").strip().splitlines()[0]
 

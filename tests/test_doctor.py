@@ -39,3 +39,15 @@ def test_a_broken_model_fails_with_the_fix_and_the_other_checks_still_run(tmp_pa
     assert cli.main(["doctor"]) == 1
     out = capsys.readouterr().out.splitlines()
     assert out[2].startswith("  FAIL  models: ") and out[-1] == "2 ok, 0 notes, 2 failed"
+
+
+def test_without_libusb_scan_and_doctor_name_the_missing_library(monkeypatch, capsys):
+    from groundstation import drone
+    monkeypatch.setattr(drone, "usb_backend", lambda: None)
+    monkeypatch.setattr(drone, "scan", lambda address=None: ([], False))
+    assert cli.main(["scan"]) == 3
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "no Crazyradio can be seen: pyusb finds no libusb: install libusb-1.0" in err
+    found = doctor.crazyradio()
+    assert found.level == "note" and "install libusb-1.0" in found.text
