@@ -29,6 +29,7 @@ from .overlay import draw_frame
 PATH = "/view.mjpg"
 SCALE = 2  # the camera's 256×160 shown at 512×320: legible, and cheap to encode
 QUALITY = 80
+VIEW_FPS = 8.0  # at most this many pictures a second: each costs the flight some CPU
 
 
 class Snapshot:
@@ -102,6 +103,7 @@ class LiveView:
         self._queue: queue.Queue = queue.Queue(maxsize=1)
         self._thread: threading.Thread | None = None
         self._task: asyncio.Task | None = None
+        self._handed = -math.inf  # when the loop last handed the view a frame (wall clock)
 
     @property
     def url(self) -> str:
@@ -143,15 +145,18 @@ class LiveView:
             name="live-view")
 
     async def _watch(self, frames, telemetry, distances, setpoints, tracks) -> None:
+        # On the loop: only references, and only as often as the view draws (the wall
+        # clock: a view is for eyes, whatever clock the flight has); the rows are made on
+        # the view's thread.
+        pose = telemetry.pose_channel
         async for frame in frames:
-            if frame is None:
+            now = time.monotonic()
+            if frame is None or now - self._handed < 1.0 / VIEW_FPS:
                 continue
-            truth = frame.truth
-            snap = _rows(distances.value if distances else None,
-                         tracks.value if tracks else None, telemetry.pose_channel.value,
-                         setpoints.value if setpoints else None, self._event)
-            item = (frame.image, frame.t, snap,
-                    (truth.left, truth.centre, truth.right) if truth else (None,) * 3)
+            self._handed = now
+            item = (frame, distances.value if distances else None,
+                    tracks.value if tracks else None, pose.value,
+                    setpoints.value if setpoints else None, self._event)
             with contextlib.suppress(queue.Empty):
                 self._queue.get_nowait()  # the viewer is behind: only the newest counts
             with contextlib.suppress(queue.Full):
@@ -163,10 +168,12 @@ class LiveView:
             item = self._queue.get()
             if item is None:
                 return
-            image, t, snap, truth = item
-            t0 = t if t0 is None else t0
+            frame, *values = item
+            t0 = frame.t if t0 is None else t0
+            truth = frame.truth
+            truth = (truth.left, truth.centre, truth.right) if truth else (None,) * 3
             try:
-                picture = draw_frame(image, t, t0, snap, truth, SCALE)
+                picture = draw_frame(frame.image, frame.t, t0, _rows(*values), truth, SCALE)
                 ok, jpeg = cv2.imencode(".jpg", picture, [cv2.IMWRITE_JPEG_QUALITY, QUALITY])
             except Exception as exc:  # noqa: BLE001 - the view is not flight-critical
                 self.server.end(f"the live view stopped: {exc.__class__.__name__}: {exc}")

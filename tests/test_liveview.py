@@ -46,7 +46,7 @@ def test_a_viewed_dry_run_flies_as_unviewed_and_shows_its_readings():
     assert not reader.is_alive()  # closing the view ends the viewers' streams
     # The view sets no timers and waits on nothing: the same flight to the bit.
     assert viewed.error is None and viewed.trajectory == plain.trajectory
-    assert view.drawn > 20 and len(pictures) > 10
+    assert view.drawn >= 5 and len(pictures) >= 3  # at most VIEW_FPS a second of wall time
     for img in pictures:
         assert img.shape == (160 * 2 + STRIP_PX, 256 * 2, 3)
     # The oracle's windows are drawn as bars over their columns in a zone colour, and the
