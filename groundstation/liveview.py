@@ -5,10 +5,12 @@ the setpoint in force, the latest message: ``overlay.draw_frame``, as `recording
 a recorded flight) at ``http://127.0.0.1:8090/view.mjpg``.
 
 Each frame is drawn with the readings known when it arrived (so one frame behind the
-picture: the obstacle network reads a frame after it comes). Drawing and encoding run on a
-thread of their own that takes only the newest frame, so a slow viewer or a busy machine
-drops pictures, never setpoints; the view sets no timers (a dry run on the simulated clock
-flies the same with and without it).
+picture: the obstacle network reads a frame after it comes), at most ``VIEW_FPS`` a second.
+Drawing and encoding run on a thread of their own that takes only the newest frame, so a slow
+viewer or a busy machine drops pictures, never setpoints; the loop only hands over
+references. Still, on 2 cores the view costs the flight ~0.4 ms of median frame → setpoint
+latency and 2–3 ms of its p99 (docs/NOTES.md). It sets no timers: a dry run on the simulated
+clock flies the same with and without it.
 """
 from __future__ import annotations
 
