@@ -319,8 +319,6 @@ def cmd_map_generate(args) -> int:
 
 
 def cmd_map_check(args) -> int:
-    import json
-
     from .mapcheck import check, summary
     from .maps import load_map
 
@@ -385,8 +383,9 @@ def _say(line: str) -> None:
 @contextlib.contextmanager
 def _recording(args, info: dict):
     """``--record DIR`` and ``--view PORT``: (what watches the flight's streams — the
-    FlightRecorder, the LiveView, both or None — and a progress that also records and shows
-    each line). The outcome goes into the recording as the flight ends."""
+    FlightRecorder and the LiveView as one ``Both``, empty without either — and a progress
+    that also records and shows each line). The outcome goes into the recording as the
+    flight ends."""
     from .liveview import Both, LiveView, parse_address
     from .recorder import maybe_recording
 
