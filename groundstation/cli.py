@@ -525,6 +525,11 @@ def cmd_follow(args) -> int:
     if args.detector == "oracle" and not args.dry_run:
         raise UsageError("--detector oracle exists only in the simulator: add --dry-run, or "
                          "use hog or an ONNX person detector")
+    if args.start and args.dry_run:
+        raise UsageError("--from is for real flights: a dry run's drone takes off where its "
+                         "walk begins (--seed picks another walk, --walk map the map's person)")
+    if args.start:
+        m.place(args.start)  # an unknown place fails here, before the networks load
     model = _obstacle_model(args)
     info = {"kind": "follow", "map": str(m.source), "detector": args.detector,
             "heading": heading, "obstacles": model.name if model else "oracle",
@@ -556,7 +561,7 @@ def _follow_real(args, m, model, heading, rec, say) -> int:
     camera = CaptureCamera(parse_source(args.camera))
     focal = (args.width / 2) / math.tan(math.radians(args.fov) / 2)
     people = _people_perception(args, heading, focal)
-    start = m.start.xy
+    start = (m.place(args.start) if args.start else m.start).xy
     say(f"following with {args.uri}: {people.name}, obstacles {model.name}, keeping "
         f"{args.distance:.1f} m for up to {args.duration:.0f} s")
     report = asyncio.run(follow_person(
@@ -1261,8 +1266,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help="real camera: horizontal field of view, degrees (90)")
     follow.add_argument("--width", type=_positive_int, default=256,
                         help="real camera: frame width in pixels the detector sees (256)")
+    follow.add_argument("--from", dest="start", metavar="PLACE",
+                        help="real flights: the place the drone stands on at take-off "
+                             "(default: the map's first place)")
     follow.add_argument("--facing", type=float, default=0.0,
-                        help="real flights: the drone's heading at take-off, degrees (0)")
+                        help="real flights: the drone's heading at take-off, degrees (map "
+                             "frame: 0 east, 90 north; default 0)")
     follow.add_argument("--duration", type=_seconds, default=120.0,
                         help="real flights: land after this many seconds (120)")
     follow.add_argument("--alone", action="store_true",

@@ -458,6 +458,10 @@ def test_follow_cli_refuses_bad_input():
     assert r.returncode == 2 and "nope.pt" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     r = run("--uri", "radio://0/80/2M", "--detector", "oracle", "--heading", "none")
     assert r.returncode == 2 and "--dry-run" in r.stderr
+    r = run("--dry-run", "--from", "dock")
+    assert r.returncode == 2 and "--from is for real flights" in r.stderr
+    r = run("--uri", "radio://0/80/2M", "--from", "nowhere", "--heading", "none")
+    assert r.returncode == 2 and "no place called 'nowhere'" in r.stderr
 
 
 def test_the_obstacle_network_reads_a_frame_after_the_people_pipeline():

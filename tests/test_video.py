@@ -1,6 +1,7 @@
 """The simulated FPV camera served as an MJPEG stream (``sim.video``), read back through the
 ground station's own capture path, and the pipeline bench with the simulator apart."""
 import asyncio
+import json
 import urllib.error
 import urllib.request
 
@@ -157,3 +158,34 @@ def test_a_camera_that_fails_ends_its_stream_and_says_why():
         assert server.error == "the camera's render failed: RuntimeError: no GL context"
     finally:
         server.close()
+
+
+def test_follow_flies_a_served_drone_from_the_place_named_by_from():
+    # The real follow path end to end, as with a Crazyflie: cflib over udp://, the camera an
+    # MJPEG stream through OpenCV's capture, the estimator reset at --from's place.
+    import re
+    import socket
+    import subprocess
+    import sys
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.Popen([sys.executable, "-m", "groundstation", "sim", "serve", "--map",
+                             "maps/lab.yaml", "--port", str(port), "--video-port", "0",
+                             "--fps", "15"], stdout=subprocess.PIPE, text=True)
+    try:
+        banner = [proc.stdout.readline() for _ in range(2)]
+        url = re.search(r"camera: (http://\S+/fpv\.mjpg)", banner[1]).group(1)
+        out = subprocess.run([sys.executable, "-m", "groundstation", "follow", "--uri",
+                              f"udp://127.0.0.1:{port}", "--camera", url, "--from", "room231",
+                              "--duration", "3", "--heading", "none", "--json"],
+                             capture_output=True, text=True, timeout=120)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+    lines = out.stdout.splitlines()
+    assert out.returncode in (0, 5), out.stderr  # 5: the person was lost (after landing)
+    assert any("estimator reset at (4.0, 0.0)" in line for line in lines), lines  # room231
+    assert any(line.startswith("landed after") for line in lines), lines
+    assert set(json.loads(lines[-1])) >= {"in_view", "distance_error_m", "flight_s"}
