@@ -927,7 +927,8 @@ def cmd_recording_show(args) -> int:
 def cmd_recording_video(args) -> int:
     from .overlay import write
 
-    n = write(args.folder, args.out, args.scale, progress=lambda line: print(line, flush=True))
+    n = write(args.folder, args.out, args.scale, progress=lambda line: print(line, flush=True),
+              map_path=args.map, panel=not args.no_map)
     print(f"{args.out}: {n} frames annotated")
     return 0
 
@@ -1582,13 +1583,19 @@ def build_parser() -> argparse.ArgumentParser:
                     "obstacle windows' readings as coloured bars (danger red, decision amber, "
                     "safe green; the simulator's truth beside them in dry runs), the followed "
                     "person's box, range and heading, and below it the time, the position "
-                    "estimate, the setpoint in force and the latest progress line: why the "
+                    "estimate, the setpoint in force and the latest progress line; beside it "
+                    "the map with the route, the estimate's trail and the drone: why the "
                     "drone did what it did, frame by frame.")
     rvideo.add_argument("folder", metavar="DIR", help="the folder given to --record")
     rvideo.add_argument("--out", required=True, metavar="FILE",
                         help="the video to write: .avi (MJPG) or .mp4 (mp4v)")
     rvideo.add_argument("--scale", type=int, choices=(1, 2, 3, 4), default=3,
                         help="how many times larger than the recorded frames (default 3)")
+    rvideo.add_argument("--map", metavar="FILE",
+                        help="the map for the panel beside the picture (default: the "
+                             "recording's own, if it can be found)")
+    rvideo.add_argument("--no-map", action="store_true",
+                        help="the picture alone, without the map panel")
     rvideo.set_defaults(func=cmd_recording_video)
 
     camera_sub = _group(sub, "camera", "check a camera", "CAMERACOMMAND")

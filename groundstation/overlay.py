@@ -7,8 +7,10 @@ overlap by half, as the network's feature-map windows do), coloured by the NSIDO
 the reading (danger red, decision amber, safe green) with the reading in metres and, in dry
 runs, the simulator's truth after it; the followed person's box, identity, range and heading
 arrow; and in a strip below, the flight's time, the position estimate, the hover setpoint in
-force and the latest progress line. Every value is the latest one stamped at or before the
-frame's own time, so the picture shows what the controller could have known then.
+force and the latest progress line. Beside it, the flight on its map (``MapPanel``): the
+planned route, the position estimate's trail so far and the drone with its heading. Every
+value is the latest one stamped at or before the frame's own time, so the picture shows what
+the controller could have known then.
 """
 from __future__ import annotations
 
@@ -112,9 +114,50 @@ def draw_frame(image: np.ndarray, t: float, t0: float, streams: dict[str, Stream
     return out
 
 
-def write(folder, out, scale: int = 3, progress=print) -> int:
+class MapPanel:
+    """The flight on its map, beside the picture: the planned route, the position estimate's
+    trail up to the frame and the drone (a dot and its heading), ``height`` pixels tall."""
+
+    def __init__(self, m, height: int, route: list[str] = (), poses: list[dict] = ()):
+        from .mapdraw import draw
+        x0, y0, x1, y1 = m.bounds()
+        scale = max(5.0, min((height - 40) / max(y1 - y0, 1e-6),
+                              1.6 * height / max(x1 - x0, 1e-6)))
+        self.base, self.px = draw(m, scale, bottom=20)
+        if self.base.shape[0] < height:  # the map is wide: centre it in the panel's height
+            pad = height - self.base.shape[0]
+            self.base = cv2.copyMakeBorder(self.base, pad // 2, pad - pad // 2, 0, 0,
+                                           cv2.BORDER_CONSTANT, value=(70, 70, 70))
+            px, top = self.px, pad // 2
+            self.px = lambda x, y: (px(x, y)[0], px(x, y)[1] + top)
+        self.base = self.base[:height]
+        places = {p.id: p.xy for p in m.places}
+        pts = [self.px(*places[r]) for r in route if r in places]
+        if len(pts) > 1:
+            cv2.polylines(self.base, [np.array(pts, np.int32)], False, (200, 170, 120), 1)
+        self.ts = [float(r["t"]) for r in poses]
+        self.trail = np.array([self.px(float(r["x"]), float(r["y"])) for r in poses],
+                              np.int32).reshape(-1, 2)
+        self.yaw = [float(r["yaw"]) for r in poses]
+
+    def draw(self, t: float) -> np.ndarray:
+        img = self.base.copy()
+        k = bisect.bisect_right(self.ts, t + 1e-9)
+        if k > 1:
+            cv2.polylines(img, [self.trail[:k]], False, (200, 80, 0), 2)
+        if k:
+            x, y = (int(v) for v in self.trail[k - 1])
+            a = math.radians(self.yaw[k - 1])
+            cv2.line(img, (x, y), (int(x + 14 * math.cos(a)), int(y - 14 * math.sin(a))),
+                     (255, 255, 255), 2)
+            cv2.circle(img, (x, y), 5, (255, 0, 0), -1)
+        return img
+
+
+def write(folder, out, scale: int = 3, progress=print, map_path=None, panel: bool = True) -> int:
     """Write the annotated video of the recording in ``folder`` to ``out`` (.avi: MJPG, .mp4:
-    mp4v) through a temporary file; returns the frames written."""
+    mp4v) through a temporary file, with the map panel beside it (``panel``; the recording's
+    map, or ``map_path``); returns the frames written."""
     folder, out = Path(folder), Path(out)
     fourcc = WRITERS.get(out.suffix.lower())
     if fourcc is None:
@@ -128,6 +171,7 @@ def write(folder, out, scale: int = 3, progress=print) -> int:
     streams = {name: Stream(rec[name]) for name in ("distances", "people", "pose",
                                                     "setpoints", "events")}
     ts = [float(r["t"]) for r in frames]
+    panel = _panel(rec, map_path, 160 * scale + STRIP_PX, progress) if panel else None
     t0 = (rec["info"].get("clock") or {}).get("t")
     t0 = t0 if t0 is not None else (ts[0] if ts else 0.0)
     fps = (len(ts) - 1) / (ts[-1] - ts[0]) if len(ts) > 1 and ts[-1] > ts[0] else 15.0
@@ -140,6 +184,8 @@ def write(folder, out, scale: int = 3, progress=print) -> int:
                 break
             truth = tuple(_f(row, f"truth_{k}") for k in ("left", "centre", "right"))
             frame = draw_frame(image, float(row["t"]), t0, streams, truth, scale)
+            if panel is not None and panel.base.shape[0] == frame.shape[0]:
+                frame = np.hstack([frame, panel.draw(float(row["t"]))])
             if writer is None:
                 writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*fourcc), fps,
                                          (frame.shape[1], frame.shape[0]))
@@ -161,3 +207,22 @@ def write(folder, out, scale: int = 3, progress=print) -> int:
             writer.release()
         tmp.unlink(missing_ok=True)
     return n
+
+
+def _panel(rec: dict, map_path, height: int, progress) -> MapPanel | None:
+    """The map panel of a recording (its own map, or ``map_path``), or None with a line
+    saying why there is none."""
+    from .maps import MapError, load_map
+    path = map_path or rec["info"].get("map")
+    if not path:
+        progress("  no map in the recording's info.json: the video has no map panel "
+                 "(give --map FILE)")
+        return None
+    try:
+        m = load_map(path)
+    except MapError as exc:
+        if map_path:
+            raise
+        progress(f"  {exc}: the video has no map panel (give --map FILE)")
+        return None
+    return MapPanel(m, height, rec["info"].get("route") or (), rec["pose"])

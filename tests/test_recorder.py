@@ -11,6 +11,7 @@ from groundstation import cli, recorder
 from groundstation.errors import FlightError, InterruptedFlight, UsageError
 from groundstation.maps import parse_map
 from groundstation.planner import plan
+from groundstation.overlay import STRIP_PX
 from groundstation.recorder import FlightRecorder
 from groundstation.sim.dryrun import dry_run, dry_run_follow
 
@@ -299,7 +300,6 @@ def test_windows_without_a_label_count_nowhere():
 
 def test_recording_video_draws_each_frames_own_readings_in_their_zone_colours(recorded, tmp_path,
                                                                                capsys):
-    from groundstation.overlay import STRIP_PX
     folder = recorded[0]
     out = tmp_path / "annotated.avi"
     assert cli.main(["recording", "video", str(folder), "--out", str(out), "--scale", "2"]) == 0
@@ -343,3 +343,47 @@ def test_recording_video_refuses_what_it_cannot_make_in_one_line(recorded, tmp_p
     assert "give a .avi (MJPG) or .mp4" in err[0] and "no video.avi" in err[1]
     assert "cannot write a video there" in err[2]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bare"]
+
+
+def test_recording_video_draws_the_flight_on_its_map_beside_the_picture(recorded, tmp_path,
+                                                                        capsys):
+    import yaml
+
+    from test_fly import STRAIGHT_WITH_BOX
+    folder = recorded[0]
+    map_file = tmp_path / "box.yaml"
+    map_file.write_text(yaml.safe_dump(STRAIGHT_WITH_BOX))
+    out = tmp_path / "with-map.avi"
+    assert cli.main(["recording", "video", str(folder), "--out", str(out), "--scale", "2",
+                     "--map", str(map_file)]) == 0
+    cap = cv2.VideoCapture(str(out))
+    pictures = []
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            break
+        pictures.append(img)
+    assert len(pictures) == len(rows(folder, "frames"))
+    first, last = pictures[0], pictures[-1]
+    assert first.shape[1] > 512 and first.shape[0] == 160 * 2 + STRIP_PX
+    panel_first, panel_last = first[:, 512:].astype(int), last[:, 512:].astype(int)
+    trail = np.array([200, 80, 0])  # the estimate's trail (BGR), drawn as the flight goes on
+
+    def trail_pixels(panel):
+        return int((np.abs(panel - trail).max(axis=2) < 40).sum())
+
+    assert trail_pixels(panel_first) < 20 < trail_pixels(panel_last)
+    # The drone's dot ends at the estimate's last position: the panel's blue dot moved right
+    # (the flight goes east along the corridor).
+    def dot_x(panel):
+        ys, xs = np.nonzero((np.abs(panel - np.array([255, 0, 0])).max(axis=2) < 60))
+        return xs.mean()
+    assert dot_x(panel_last) > dot_x(panel_first) + 50
+    # Without a map it can find, the picture alone, and a line says why; --no-map, no line.
+    capsys.readouterr()
+    assert cli.main(["recording", "video", str(folder), "--out", str(tmp_path / "a.avi")]) == 0
+    assert "box-in-the-way.yaml: no such map file" in capsys.readouterr().out
+    assert cli.main(["recording", "video", str(folder), "--out", str(tmp_path / "b.avi"),
+                     "--no-map"]) == 0
+    assert "map panel" not in capsys.readouterr().out
+    assert cv2.VideoCapture(str(tmp_path / "b.avi")).read()[1].shape[1] == 256 * 3
