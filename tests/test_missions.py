@@ -211,3 +211,54 @@ def test_eval_compare_prints_the_verdict_and_refuses_a_missing_run(tmp_path, cap
     assert cli.main(["eval", "compare", str(a), str(tmp_path / "nowhere")]) != 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no missions.jsonl" in err[0]
+
+
+def test_sigterm_to_a_run_with_workers_lands_them_and_leaves_no_orphans(tmp_path):
+    # `kill PID` reaches the evaluator alone, not its worker processes: it passes the signal
+    # on, their flights land, the queued missions are skipped, and the run ends with 143.
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    def children(pid):
+        kids = []
+        for stat in Path("/proc").glob("[0-9]*/stat"):
+            try:
+                fields = stat.read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                kids.append(int(stat.parent.name))
+        return kids
+
+    rec = tmp_path / "rec"  # each mission's flight makes its folder here as it begins
+    proc = subprocess.Popen([sys.executable, "-m", "groundstation", "eval", "missions", "--n",
+                             "6", "--jobs", "2", "--record", str(rec)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            cwd=Path(__file__).resolve().parent.parent)
+    try:
+        for line in proc.stdout:
+            if line.startswith("[  1/6]"):
+                break
+        workers = children(proc.pid)
+        assert len(workers) >= 2
+        proc.send_signal(signal.SIGTERM)
+        rest, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err
+    assert "terminated (SIGTERM)" in err or "stopped by SIGTERM" in err, err
+    # Mission 1 flown, 2 and 3 in flight at the signal (one a worker each); the fourth,
+    # already handed to a worker's queue, was skipped rather than flown.
+    assert {p.name for p in rec.iterdir()} <= {"mission-001", "mission-002", "mission-003"}
+    time.sleep(1)
+    for pid in workers:
+        try:
+            os.kill(pid, 0)
+            alive = Path(f"/proc/{pid}/stat").read_text().split(")")[1].split()[0] != "Z"
+        except ProcessLookupError:
+            alive = False
+        assert not alive, f"worker {pid} outlived the run"
