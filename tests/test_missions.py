@@ -44,7 +44,7 @@ def test_two_short_missions_fly_end_to_end(tmp_path):
     assert 0.9 < result["path_over_route"] < 1.5 and result["min_clearance_m"] > 0.1
     rows = [json.loads(line) for line in (tmp_path / "missions.jsonl").read_text().splitlines()]
     assert [r["success"] for r in rows] == [True, True] and len(rows[0]["trajectory"]) > 20
-    assert "leg 1/" in (tmp_path / "mission-000.log").read_text()
+    assert "leg 1/" in (tmp_path / "mission-001.log").read_text()
     # --record: each mission's black box, with its mission and outcome
     for k, row in enumerate(rows, 1):
         info = json.loads((tmp_path / "rec" / f"mission-{k:03d}" / "info.json").read_text())
@@ -130,11 +130,14 @@ def test_only_flies_the_named_missions_as_they_are_in_the_whole_run(tmp_path, mo
         return dryrun.DryRunResult(None, None, 0.2, False, "", [(0, 0, 0), (1, 1, 0)])
     monkeypatch.setattr(dryrun, "dry_run", record)
     whole = make_missions(MAPS, 5, 7)
-    result = evaluate(MAPS, 5, 7, "oracle", jobs=1, out=tmp_path, progress=print, only=[3, 2])
+    lines = []
+    result = evaluate(MAPS, 5, 7, "oracle", jobs=1, out=tmp_path, progress=lines.append,
+                      only=[3, 2])
     assert result["missions"] == 2
+    assert [line[:20] for line in lines] == ["[  1/2] mission 2, ", "[  2/2] mission 3, "]
     assert seeds == [whole[1].world_seed, whole[2].world_seed]
     assert sorted(p.name for p in tmp_path.glob("mission-*.log")) == \
-        ["mission-001.log", "mission-002.log"]
+        ["mission-002.log", "mission-003.log"]
 
 
 def test_eval_missions_refuses_a_mission_number_past_the_run(capsys):

@@ -215,9 +215,10 @@ def write_log(out: Path, o: Outcome) -> None:
     row.pop("log")
     with (out / "missions.jsonl").open("a") as fh:
         fh.write(json.dumps(row) + "\n")
-    (out / f"mission-{o.mission.index:03d}.log").write_text("\n".join(o.log) + "\n")
+    number = o.mission.index + 1  # 1-based, as the progress lines, --only and eval compare
+    (out / f"mission-{number:03d}.log").write_text("\n".join(o.log) + "\n")
     if not o.success:
-        plot(o, out / f"mission-{o.mission.index:03d}.png")
+        plot(o, out / f"mission-{number:03d}.png")
 
 
 def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
@@ -249,7 +250,7 @@ def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
             cv2.circle(img, px(*tail[-1][k]), 4, (0, 140, 255), -1)
     cv2.circle(img, px(*route.places[0].xy), 5, (0, 160, 0), -1)
     cv2.circle(img, px(*route.places[-1].xy), 5, (0, 0, 220), -1)
-    cv2.putText(img, f"mission {o.mission.index}: {o.mission.start} -> {o.mission.goal}: "
+    cv2.putText(img, f"mission {o.mission.index + 1}: {o.mission.start} -> {o.mission.goal}: "
                      f"{o.cause}"[:110], (10, h - 20),
                 cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1)
     cv2.imwrite(str(path), img)
@@ -276,7 +277,8 @@ def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
             write_log(Path(out), o)
         done[0] += 1
         what = "ok" if o.success else o.cause
-        progress(f"[{done[0]:3d}/{n}] {Path(o.mission.map).stem}: {o.mission.start} → "
+        which = f" mission {o.mission.index + 1}," if only else ""  # its number in the run
+        progress(f"[{done[0]:3d}/{n}]{which} {Path(o.mission.map).stem}: {o.mission.start} → "
                  f"{o.mission.goal} ({o.mission.route_m:.0f} m, {len(o.mission.obstacles)} "
                  f"boxes, {len(o.mission.people)} walkers): {what}; {o.flight_s:.0f} s, "
                  f"{o.miss_m:.2f} m off, clearance {o.clearance_m:.2f} m, {o.wall_s:.0f} s wall")
