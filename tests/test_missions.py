@@ -134,7 +134,7 @@ def test_only_flies_the_named_missions_as_they_are_in_the_whole_run(tmp_path, mo
     result = evaluate(MAPS, 5, 7, "oracle", jobs=1, out=tmp_path, progress=lines.append,
                       only=[3, 2])
     assert result["missions"] == 2
-    assert [line[:20] for line in lines] == ["[  1/2] mission 2, ", "[  2/2] mission 3, "]
+    assert [line[:19] for line in lines] == ["[  1/2] mission 2, ", "[  2/2] mission 3, "]
     assert seeds == [whole[1].world_seed, whole[2].world_seed]
     assert sorted(p.name for p in tmp_path.glob("mission-*.log")) == \
         ["mission-002.log", "mission-003.log"]
