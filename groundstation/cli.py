@@ -921,6 +921,9 @@ def cmd_recording_show(args) -> int:
               f"{s['nearest_at_s']:.1f} s")
     for t, line in s["events"][-args.last:] if args.last else s["events"]:
         print(f"  {'' if t is None else f'{t:7.2f} s':>9}  {line}")
+    if s["video"]:
+        print(f"  the video with the readings drawn on it: groundstation recording video "
+              f"{args.folder} --out FILE.avi")
     return 0
 
 
