@@ -1,6 +1,8 @@
+import contextlib
 import itertools
 import os
 import tempfile
+from pathlib import Path
 
 import pytest
 
@@ -11,6 +13,7 @@ from groundstation.sim.link import unregister
 os.environ.setdefault("XDG_CACHE_HOME", tempfile.mkdtemp(prefix="gs-test-cache-"))
 
 _names = itertools.count()
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture
@@ -29,3 +32,32 @@ def lockstep():
     yield run
     for uri in made:
         unregister(uri)
+
+
+def free_port() -> int:
+    """A UDP port nobody is using now, for a served simulator."""
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def served_lab(*options: str):
+    """`groundstation sim serve` of the lab with its camera, in a process of its own:
+    yields (its udp:// URI, its camera's URL, the banner's camera line)."""
+    import re
+    import subprocess
+    import sys
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "groundstation", "sim", "serve", "--map",
+                             "maps/lab.yaml", "--port", str(port), "--video-port", "0",
+                             *options], stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        banner = [proc.stdout.readline() for _ in range(2)]
+        assert f"udp://127.0.0.1:{port}" in banner[1], banner
+        url = re.search(r"camera: (http://\S+/fpv\.mjpg)", banner[1]).group(1)
+        yield f"udp://127.0.0.1:{port}", url, banner[1]
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)

@@ -1,7 +1,6 @@
 """The scripts in examples/ run as their docstrings say, against the simulator served over
 UDP (and its camera as an MJPEG stream), so they cannot rot."""
 import re
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -9,30 +8,17 @@ from pathlib import Path
 import cv2
 import pytest
 
+from conftest import served_lab
+
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture
 def served():
     """`sim serve` of the lab with its camera: (uri, camera url)."""
-    port = free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "groundstation", "sim", "serve", "--map",
-                             "maps/lab.yaml", "--port", str(port), "--video-port", "0",
-                             "--fps", "15"], stdout=subprocess.PIPE, text=True, cwd=ROOT)
-    try:
-        banner = [proc.stdout.readline() for _ in range(2)]
-        url = re.search(r"camera: (http://\S+/fpv\.mjpg)", banner[1]).group(1)
-        yield f"udp://127.0.0.1:{port}", url
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
+    with served_lab("--fps", "15") as (uri, url, _):
+        yield uri, url
 
 
 def example(name, *args, cwd=ROOT):

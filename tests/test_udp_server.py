@@ -13,13 +13,9 @@ import pytest
 from groundstation.sim.crazyflie import SimCrazyflie
 from groundstation.sim.udp import UdpServer
 
+from conftest import free_port
+
 SCRIPTS = Path(__file__).parent / "scripts"
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture
@@ -133,7 +129,7 @@ def test_groundstation_scan_lists_a_served_drone_and_says_what_to_do_without_one
         assert main(["scan", "--json"]) == 0
         out = capsys.readouterr().out.strip().splitlines()
         assert f"udp://127.0.0.1:{port}" in [f["uri"] for f in json.loads(out[-1])["found"]]
-        assert f"--uri udp://127.0.0.1:" in out[-2]
+        assert "--uri udp://127.0.0.1:" in out[-2]
     finally:
         server.close()
     assert main(["scan"]) == 3  # nothing there now: the exit code of "no connection"

@@ -17,6 +17,8 @@ from groundstation.sim.camera import Artefacts, SimCamera
 from groundstation.sim.video import VideoServer
 from groundstation.sim.world import MapWorld
 
+from conftest import served_lab
+
 
 @pytest.fixture
 def served_view():
@@ -109,29 +111,12 @@ def test_a_stream_whose_server_goes_says_so_once(served_view, capfd):
 
 
 def test_sim_serve_prints_where_each_drone_s_camera_streams():
-    import re
-    import socket
-    import subprocess
-    import sys
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, "-m", "groundstation", "sim", "serve", "--map",
-                             "maps/lab.yaml", "--port", str(port), "--video-port", "0",
-                             "--fps", "10", "--people-wait", "1"],
-                            stdout=subprocess.PIPE, text=True)
-    try:
-        banner = [proc.stdout.readline() for _ in range(2)]
-        url = re.search(r"camera: (http://\S+/fpv\.mjpg) \(10 fps\)", banner[1]).group(1)
-        assert f"udp://127.0.0.1:{port}" in banner[1]
+    with served_lab("--fps", "10", "--people-wait", "1") as (uri, url, line):
+        assert "(10 fps)" in line
         cap = cv2.VideoCapture(url)
         frames = [cap.read() for _ in range(3)]
         cap.release()
         assert all(ok and image.shape == (160, 256, 3) for ok, image in frames)
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
 
 
 def test_a_camera_that_fails_ends_its_stream_and_says_why():
@@ -163,27 +148,14 @@ def test_a_camera_that_fails_ends_its_stream_and_says_why():
 def test_follow_flies_a_served_drone_from_the_place_named_by_from():
     # The real follow path end to end, as with a Crazyflie: cflib over udp://, the camera an
     # MJPEG stream through OpenCV's capture, the estimator reset at --from's place.
-    import re
-    import socket
     import subprocess
     import sys
 
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, "-m", "groundstation", "sim", "serve", "--map",
-                             "maps/lab.yaml", "--port", str(port), "--video-port", "0",
-                             "--fps", "15"], stdout=subprocess.PIPE, text=True)
-    try:
-        banner = [proc.stdout.readline() for _ in range(2)]
-        url = re.search(r"camera: (http://\S+/fpv\.mjpg)", banner[1]).group(1)
-        out = subprocess.run([sys.executable, "-m", "groundstation", "follow", "--uri",
-                              f"udp://127.0.0.1:{port}", "--camera", url, "--from", "room231",
-                              "--duration", "3", "--heading", "none", "--json"],
+    with served_lab("--fps", "15") as (uri, url, _):
+        out = subprocess.run([sys.executable, "-m", "groundstation", "follow", "--uri", uri,
+                              "--camera", url, "--from", "room231", "--duration", "3",
+                              "--heading", "none", "--json"],
                              capture_output=True, text=True, timeout=120)
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
     lines = out.stdout.splitlines()
     assert out.returncode in (0, 5), out.stderr  # 5: the person was lost (after landing)
     assert any("estimator reset at (4.0, 0.0)" in line for line in lines), lines  # room231
