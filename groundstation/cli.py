@@ -348,6 +348,17 @@ def cmd_map_check(args) -> int:
     return 2 if problems else 0
 
 
+def _mention_map_problems(m, path: str) -> None:
+    """One line before a flight on a map with problems `map check` would name (none on the
+    shipped maps); the flight goes on: the planner copes, or says why it cannot."""
+    from .mapcheck import check
+    problems = [f for f in check(m) if f.problem]
+    if problems:
+        print(f"note: {path} has {len(problems)} problem{'s' * (len(problems) > 1)} "
+              f"(first: {problems[0].text}); `groundstation map check {path}` lists them",
+              flush=True)
+
+
 # ---------------------------------------------------------------------- fly
 def cmd_fly(args) -> int:
     from .control.safety import SafetyConfig
@@ -355,6 +366,7 @@ def cmd_fly(args) -> int:
     from .planner import plan
 
     m = load_map(args.map)
+    _mention_map_problems(m, args.map)
     route = plan(m, args.to, args.start)
     goal = m.place(args.to)
     args.safety = SafetyConfig.load(args.safety) if args.safety else SafetyConfig()
@@ -518,6 +530,7 @@ def cmd_follow(args) -> int:
     from .maps import load_map
 
     m = load_map(args.map)
+    _mention_map_problems(m, args.map)
     heading = _heading_path(args.heading)
     if heading:
         from .perception import checkpoint

@@ -314,3 +314,13 @@ def test_map_check_command_exits_2_on_a_problem_and_draws_the_map(tmp_path, caps
     err = capsys.readouterr().err.splitlines()
     assert "give a file name ending in .png" in err[0] and "cannot write the picture" in err[1]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["flawed.png", "flawed.yaml", "lab.png"]
+
+
+def test_fly_and_follow_mention_a_maps_problems_in_one_line(capsys):
+    from groundstation import cli
+    cli._mention_map_problems(parse_map(FLAWED), "flawed.yaml")
+    out = capsys.readouterr().out
+    assert out.count("\n") == 1 and out.startswith("note: flawed.yaml has 5 problems (first: ")
+    assert out.rstrip().endswith("`groundstation map check flawed.yaml` lists them")
+    cli._mention_map_problems(load_map("lab"), "lab")
+    assert capsys.readouterr().out == ""
