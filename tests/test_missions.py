@@ -224,6 +224,7 @@ def test_sigterm_to_a_run_with_workers_lands_them_and_leaves_no_orphans(tmp_path
     import subprocess
     import sys
     import time
+    from datetime import datetime, timedelta, timezone
     from pathlib import Path
 
     def children(pid):
@@ -248,15 +249,23 @@ def test_sigterm_to_a_run_with_workers_lands_them_and_leaves_no_orphans(tmp_path
                 break
         workers = children(proc.pid)
         assert len(workers) >= 2
+        signalled = datetime.now(timezone.utc)
         proc.send_signal(signal.SIGTERM)
         rest, err = proc.communicate(timeout=120)
     finally:
         proc.kill()
     assert proc.returncode == 143, err
     assert "terminated (SIGTERM)" in err or "stopped by SIGTERM" in err, err
-    # Mission 1 flown, 2 and 3 in flight at the signal (one a worker each); the fourth,
-    # already handed to a worker's queue, was skipped rather than flown.
-    assert {p.name for p in rec.iterdir()} <= {"mission-001", "mission-002", "mission-003"}
+    # The flights in progress landed on the signal ("interrupted"); no mission already
+    # handed to a worker's queue was flown to its end after it.
+    outcomes = {}
+    for folder in rec.iterdir():
+        info = json.loads((folder / "info.json").read_text())
+        outcomes[folder.name] = info.get("outcome")
+        if info.get("outcome") == "landed":
+            ended = datetime.fromisoformat(info["ended"])
+            assert ended <= signalled + timedelta(seconds=1), (folder.name, info)
+    assert "interrupted" in outcomes.values(), outcomes
     time.sleep(1)
     for pid in workers:
         try:
