@@ -219,6 +219,7 @@ def test_eval_compare_prints_the_verdict_and_refuses_a_missing_run(tmp_path, cap
 def test_sigterm_to_a_run_with_workers_lands_them_and_leaves_no_orphans(tmp_path):
     # `kill PID` reaches the evaluator alone, not its worker processes: it passes the signal
     # on, their flights land, the queued missions are skipped, and the run ends with 143.
+    import contextlib
     import os
     import signal
     import subprocess
@@ -238,11 +239,18 @@ def test_sigterm_to_a_run_with_workers_lands_them_and_leaves_no_orphans(tmp_path
                 kids.append(int(stat.parent.name))
         return kids
 
+    def alive(pid):
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().split(")")[1].split()[0] != "Z"
+        except OSError:
+            return False
+
     rec = tmp_path / "rec"  # each mission's flight makes its folder here as it begins
     proc = subprocess.Popen([sys.executable, "-m", "groundstation", "eval", "missions", "--n",
                              "6", "--jobs", "2", "--record", str(rec)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True,
                             cwd=Path(__file__).resolve().parent.parent)
+    workers = []
     try:
         for line in proc.stdout:
             if line.startswith("[  1/6]"):
@@ -251,11 +259,17 @@ def test_sigterm_to_a_run_with_workers_lands_them_and_leaves_no_orphans(tmp_path
         assert len(workers) >= 2
         signalled = datetime.now(timezone.utc)
         proc.send_signal(signal.SIGTERM)
-        rest, err = proc.communicate(timeout=120)
+        _, err = proc.communicate(timeout=120)
+        time.sleep(1)
+        orphans = [pid for pid in workers if alive(pid)]
     finally:
         proc.kill()
+        for pid in filter(alive, workers):  # a failed run must not leave them flying either
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
     assert proc.returncode == 143, err
     assert "terminated (SIGTERM)" in err or "stopped by SIGTERM" in err, err
+    assert not orphans, f"workers {orphans} outlived the run"
     # The flights in progress landed on the signal ("interrupted"); no mission already
     # handed to a worker's queue was flown to its end after it.
     outcomes = {}
@@ -266,11 +280,3 @@ def test_sigterm_to_a_run_with_workers_lands_them_and_leaves_no_orphans(tmp_path
             ended = datetime.fromisoformat(info["ended"])
             assert ended <= signalled + timedelta(seconds=1), (folder.name, info)
     assert "interrupted" in outcomes.values(), outcomes
-    time.sleep(1)
-    for pid in workers:
-        try:
-            os.kill(pid, 0)
-            alive = Path(f"/proc/{pid}/stat").read_text().split(")")[1].split()[0] != "Z"
-        except ProcessLookupError:
-            alive = False
-        assert not alive, f"worker {pid} outlived the run"
