@@ -35,17 +35,6 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _scale(text: str) -> float:
-    """Pixels a metre for a map picture: 5 to 200."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 5 <= value <= 200:
-        raise argparse.ArgumentTypeError(f"{value:g}: give 5 to 200 pixels a metre")
-    return value
-
-
 def _mission_numbers(text: str) -> list[int]:
     """``--only 42,58``: mission numbers, 1 or more, comma-separated."""
     return [_positive_int(part) for part in text.split(",")]
@@ -1169,7 +1158,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "there is a problem.")
     mcheck.add_argument("map", metavar="FILE", help="the map file (or a shipped map's name)")
     mcheck.add_argument("--png", metavar="FILE", help="also draw the map to this PNG")
-    mcheck.add_argument("--scale", type=_scale, default=40.0,
+    mcheck.add_argument("--scale", type=_number(5.0, 200.0), default=40.0,
                         help="pixels a metre in the picture (default 40)")
     mcheck.add_argument("--json", action="store_true", help="last line: one JSON object")
     mcheck.set_defaults(func=cmd_map_check)

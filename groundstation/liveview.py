@@ -27,6 +27,7 @@ import cv2
 from .errors import UsageError
 from .mjpeg import MjpegServer
 from .overlay import draw_frame
+from .recorder import FlightRecorder
 
 PATH = "/view.mjpg"
 SCALE = 2  # the camera's 256×160 shown at 512×320: legible, and cheap to encode
@@ -128,16 +129,13 @@ class LiveView:
         self.close()
 
     def event(self, line: str) -> None:
-        with contextlib.suppress(RuntimeError):  # no loop: a line before the flight
-            self._event = (asyncio.get_running_loop().time(), line)
-            return
-        self._event = (time.monotonic(), line)
+        try:
+            now = asyncio.get_running_loop().time()  # the flight's clock, as frames have
+        except RuntimeError:
+            now = time.monotonic()  # no loop yet: a line before the flight
+        self._event = (now, line)
 
-    def tee(self, progress: Callable[[str], None]) -> Callable[[str], None]:
-        def both(line: str) -> None:
-            progress(line)
-            self.event(line)
-        return both
+    tee = FlightRecorder.tee  # ``progress`` that also shows each line (calls ``event``)
 
     def start(self, camera, telemetry, distances=None, setpoints=None, tracks=None, *,
               progress: Callable[[str], None] = print) -> None:

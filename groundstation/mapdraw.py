@@ -4,12 +4,11 @@
 (a mission's trajectory, the places' names)."""
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterable
 
 import numpy as np
 
-from .maps import CorridorMap
+from .maps import CorridorMap, free_rectangles
 
 FREE = (235, 235, 235)
 WALL = (70, 70, 70)
@@ -31,18 +30,8 @@ def draw(m: CorridorMap, scale: float = 25.0, boxes: Iterable[tuple] = (),
     def px(x: float, y: float) -> tuple[int, int]:
         return int(20 + (x - x0) * scale), int(h - bottom - (y - y0) * scale)
 
-    for c in m.corridors:
-        (ax, ay), (bx, by) = c.ends
-        length = max(math.dist(c.ends[0], c.ends[1]), 1e-9)
-        ux, uy = (bx - ax) / length, (by - ay) / length
-        nx, ny, hw = -uy, ux, c.width / 2
-        pts = [(x - sx * ux * hw + side * nx * hw, y - sx * uy * hw + side * ny * hw)
-               for (x, y, sx), side in (((ax, ay, 1), 1), ((bx, by, -1), 1),
-                                        ((bx, by, -1), -1), ((ax, ay, 1), -1))]
-        cv2.fillPoly(img, [np.array([px(*p) for p in pts], np.int32)], FREE)
-    for r in m.rooms:
-        cx, cy, sx, sy = *r.center, *r.size
-        cv2.rectangle(img, px(cx - sx / 2, cy - sy / 2), px(cx + sx / 2, cy + sy / 2), FREE, -1)
+    for rect in free_rectangles(m):  # corridors (half a width past each end) and rooms
+        cv2.fillPoly(img, [np.array([px(*q) for q in rect], np.int32)], FREE)
     for ob in [*boxes, *((b.min[0], b.min[1], b.max[0], b.max[1]) for b in m.obstacles)]:
         cv2.rectangle(img, px(ob[0], ob[1]), px(ob[2], ob[3]), BOX, -1)
     return img, px

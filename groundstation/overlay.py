@@ -24,7 +24,7 @@ import numpy as np
 
 from .errors import UsageError
 from .perception.discretization import Discretization
-from .recorder import VIDEO, load
+from .recorder import VIDEO, as_float, load
 
 DANGER, DECISION, SAFE = (40, 40, 230), (0, 170, 255), (60, 180, 60)  # BGR
 STRIP_PX = 72  # the text strip below the picture, output pixels
@@ -52,8 +52,7 @@ class Stream:
 
 
 def _f(row: dict | None, key: str) -> float | None:
-    v = row.get(key) if row else None
-    return float(v) if v not in ("", None) else None
+    return as_float(row.get(key)) if row else None
 
 
 ASCII = str.maketrans({"→": "->", "–": "-", "—": "-", "°": " deg", "×": "x", "≥": ">=",

@@ -317,7 +317,8 @@ def _read(path: Path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
-def _float(v: str) -> float | None:
+def as_float(v) -> float | None:
+    """A recorded number: None for an empty cell."""
     return float(v) if v not in ("", None) else None
 
 
@@ -345,24 +346,24 @@ def summary(folder) -> dict:
     out = {"folder": str(folder), "outcome": info.get("outcome") or "cut short",
            "error": info.get("error"), "command": info.get("command")}
     t0 = (info.get("clock") or {}).get("t")  # times below count from the recording's start
-    t0 = t0 if t0 is not None else (_float(r["pose"][0]["t"]) if r["pose"] else 0.0)
-    ts = [t for t in (_float(row["t"]) for row in r["pose"]) if t is not None]
+    t0 = t0 if t0 is not None else (as_float(r["pose"][0]["t"]) if r["pose"] else 0.0)
+    ts = [t for t in (as_float(row["t"]) for row in r["pose"]) if t is not None]
     out["pose_s"] = round(ts[-1] - ts[0], 2) if len(ts) > 1 else 0.0
-    ft = [_float(row["t"]) for row in r["frames"]]
+    ft = [as_float(row["t"]) for row in r["frames"]]
     gaps = [b - a for a, b in zip(ft, ft[1:])]
     out["frames"] = len(ft)
     out["frames_per_s"] = round((len(ft) - 1) / (ft[-1] - ft[0]), 2) if len(ft) > 1 and \
         ft[-1] > ft[0] else 0.0
     out["frame_gap_max_s"] = round(max(gaps), 3) if gaps else None
     out["video"] = (Path(folder) / VIDEO).exists()
-    up = [_float(row["t"]) for row in r["pose"] if (_float(row["z"]) or 0.0) > AIRBORNE_Z]
+    up = [as_float(row["t"]) for row in r["pose"] if (as_float(row["z"]) or 0.0) > AIRBORNE_Z]
     out["airborne_s"] = round(up[-1] - up[0], 2) if len(up) > 1 else 0.0
     nearest = None
     for row in r["distances"]:
-        t = _float(row["t"])
+        t = as_float(row["t"])
         if not up or not up[0] <= t <= up[-1]:
             continue  # on the floor the camera sees the floor's edge, not obstacles
-        vals = [_float(row[k]) for k in ("left", "centre", "right")]
+        vals = [as_float(row[k]) for k in ("left", "centre", "right")]
         vals = [v for v in vals if v is not None]
         if vals and (nearest is None or min(vals) < nearest[0]):
             nearest = (min(vals), t)
@@ -370,6 +371,6 @@ def summary(folder) -> dict:
         if nearest else (None, None)
     out["setpoints"] = len(r["setpoints"])
     out["people_rows"] = len(r["people"])
-    out["events"] = [(round(_float(row["t"]) - t0, 3) if row["t"] else None, row["line"])
+    out["events"] = [(round(as_float(row["t"]) - t0, 3) if row["t"] else None, row["line"])
                      for row in r["events"]]
     return out
