@@ -120,10 +120,15 @@ def parse_source(text: str) -> str | int:
 
 class CaptureCamera(FrameSource):
     """OpenCV capture in a thread, latest frame only. ``paced``: for files, deliver at the
-    file's frame rate (as a live camera would) instead of as fast as they decode."""
+    file's frame rate (as a live camera would) instead of as fast as they decode.
+    ``latency``: seconds from the picture to its read returning (the receiver's digitiser,
+    USB and decoding; ``groundstation camera latency`` measures it): frames are stamped that
+    much before the read returned, when the picture was taken."""
 
-    def __init__(self, source: str | int, *, paced: bool | None = None, fps_hint: float = 30.0):
+    def __init__(self, source: str | int, *, paced: bool | None = None, fps_hint: float = 30.0,
+                 latency: float = 0.0):
         self.source = source
+        self.latency = latency
         self.name = f"capture:{source}"
         super().__init__()
         self.paced = paced if paced is not None else not isinstance(source, int) and \
@@ -155,7 +160,7 @@ class CaptureCamera(FrameSource):
                     "the stream" if "://" in str(self.source) else None
                 self.error = f"{kind} stopped delivering frames" if kind else "end of the video"
                 return
-            t = loop.time()
+            t = loop.time() - self.latency
             pos = cap.get(cv2.CAP_PROP_POS_FRAMES)
             if pos and last_pos is not None and pos - last_pos > 1:
                 self.dropped += int(pos - last_pos - 1)

@@ -31,13 +31,16 @@ class Latest(Generic[T]):
         except RuntimeError:
             pass  # the loop is closed: nobody is listening any more
 
-    async def next(self, after: int | None = None) -> T:
-        """The first value newer than version ``after`` (default: newer than now)."""
+    async def next(self, after: int | None = None, timeout: float | None = None) -> T:
+        """The first value newer than version ``after`` (default: newer than now);
+        TimeoutError after ``timeout`` seconds. (Not ``asyncio.wait_for``: on Python 3.11 it
+        swallows a cancellation that comes as the value does, and the cancelled task runs on.)"""
         after = self.version if after is None else after
-        while self.version <= after:
-            fut = asyncio.get_running_loop().create_future()
-            self._waiters.append(fut)
-            await fut
+        async with asyncio.timeout(timeout):
+            while self.version <= after:
+                fut = asyncio.get_running_loop().create_future()
+                self._waiters.append(fut)
+                await fut
         return self.value
 
     async def __aiter__(self) -> AsyncIterator[T]:

@@ -160,7 +160,8 @@ def cmd_sim_serve(args) -> int:
             from .sim.video import VideoServer
             for i, sim in enumerate(sims):
                 videos.append(VideoServer(
-                    SimCamera(worlds[i], sim, fps=args.fps, seed=args.seed + i),
+                    SimCamera(worlds[i], sim, fps=args.fps, seed=args.seed + i,
+                              latency=args.camera_latency / 1000.0),
                     host=args.host, port=args.video_port + i if args.video_port else 0))
         server = UdpServer(sims, host=args.host, port=args.port).start()
     except OSError as e:
@@ -370,7 +371,8 @@ def cmd_fly(args) -> int:
     model = _with_people(_obstacle_model(args), args.detector, args.fov)
     info = {"kind": "fly", "map": str(m.source), "route": [p.id for p in route.places],
             "obstacles": model.name if model else "oracle", "dry_run": args.dry_run,
-            "uri": args.uri, "seed": args.seed if args.dry_run else None}
+            "uri": args.uri, "seed": args.seed if args.dry_run else None,
+            "camera_latency_ms": args.camera_latency}
     with _recording(args, info) as (rec, say):
         if not args.dry_run:
             return _fly_real(args, m, route, goal, model, rec, say)
@@ -451,7 +453,8 @@ def _fly_real(args, m, route, goal, model, rec, say) -> int:
     from .mission import fly_to
 
     say(f"flying {args.uri} on {model.name}, camera {args.camera}")
-    asyncio.run(fly_to(Drone(mode=args.mode), args.uri, CaptureCamera(parse_source(args.camera)),
+    camera = CaptureCamera(parse_source(args.camera), latency=args.camera_latency / 1000.0)
+    asyncio.run(fly_to(Drone(mode=args.mode), args.uri, camera,
                        model, m, route, progress=say,
                        config=_flight_config(args, cruise=args.speed), safety=args.safety,
                        limit_s=args.timeout, recorder=rec))
@@ -475,15 +478,16 @@ def _fly_dry_run(args, m, route, goal, model, rec, say) -> int:
 
     seen = "oracle (the simulator's exact distances)" if model is None else \
         f"{model.name} ({getattr(model, 'backend', 'python')})"
+    late = f", the camera {args.camera_latency:.0f} ms late" if args.camera_latency else ""
     say(f"dry run: simulated Crazyflie (seed {args.seed}) under cflib, MuJoCo world from "
-        f"{m.source}, perception: {seen}")
+        f"{m.source}, perception: {seen}{late}")
     result = dry_run(m, route, seed=args.seed, model=model, progress=say, recorder=rec,
                      multiranger=args.multiranger,
                      camera=CameraSpec(hfov_deg=args.fov),
                      artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
                      config=_flight_config(args, cruise=args.speed), realtime=args.realtime,
                      limit_s=args.timeout, faults=args.inject, mode=args.mode,
-                     safety=args.safety)
+                     safety=args.safety, camera_latency=args.camera_latency / 1000.0)
     speed = result.sim_time_s / max(result.wall_s, 1e-9)
     say(f"dry run: {result.sim_time_s:.1f} s simulated in {result.wall_s:.1f} s wall "
         f"({speed:.1f}× real time); the drone is {result.truth_miss_m:.2f} m from {goal.id}"
@@ -536,7 +540,7 @@ def cmd_follow(args) -> int:
     info = {"kind": "follow", "map": str(m.source), "detector": args.detector,
             "heading": heading, "obstacles": model.name if model else "oracle",
             "dry_run": args.dry_run, "uri": args.uri, "seed": args.seed if args.dry_run else None,
-            "people": True}
+            "people": True, "camera_latency_ms": args.camera_latency}
     with _recording(args, info) as (rec, say):
         if args.dry_run:
             return _follow_dry_run(args, m, model, heading, rec, say)
@@ -560,7 +564,7 @@ def _follow_real(args, m, model, heading, rec, say) -> int:
     from .drone import Drone
     from .following import follow_person
 
-    camera = CaptureCamera(parse_source(args.camera))
+    camera = CaptureCamera(parse_source(args.camera), latency=args.camera_latency / 1000.0)
     focal = (args.width / 2) / math.tan(math.radians(args.fov) / 2)
     people = _people_perception(args, heading, focal)
     start = (m.place(args.start) if args.start else m.start).xy
@@ -596,7 +600,8 @@ def _follow_dry_run(args, m, model, heading, rec, say) -> int:
         if not m.is_free(walk[1][0], walk[1][1], margin=0.2):
             walk = ([(x0 + 2.2 * math.cos(u), y0 + 2.2 * math.sin(u))] + [tuple(q) for q in p.path[1:]],
                     (x0, y0, math.degrees(u)))
-    say(f"{m.name}: dry run, following a simulated walker (seed {args.seed}); detector "
+    late = f"; the camera {args.camera_latency:.0f} ms late" if args.camera_latency else ""
+    say(f"{m.name}: dry run, following a simulated walker (seed {args.seed}){late}; detector "
         f"{args.detector}, heading {'off' if heading is None else heading}, obstacles "
         f"{model.name if model else 'oracle'}")
     r = dry_run_follow(m, seed=args.seed, walk=walk, distance=args.distance,
@@ -604,7 +609,8 @@ def _follow_dry_run(args, m, model, heading, rec, say) -> int:
                        feed_forward=heading is not None and not args.no_feed_forward,
                        progress=say, recorder=rec,
                        artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
-                       realtime=args.realtime, extra_people=not args.alone)
+                       realtime=args.realtime, extra_people=not args.alone,
+                       camera_latency=args.camera_latency / 1000.0)
     result = {"in_view": r.in_view, "distance_error_m": r.distance_error_m,
               "collisions": r.collisions, "walk_m": r.walk_m, "sim_time_s": round(r.sim_time_s, 2),
               "wall_s": round(r.wall_s, 2), "seed": args.seed, "map": m.name,
@@ -795,7 +801,7 @@ def cmd_eval_follow(args) -> int:
           flush=True)
     r = evaluate(args.maps, args.n, args.seed, args.detector, heading, perception, args.jobs,
                  not args.no_ablation, progress=lambda line: print(line, flush=True),
-                 out=args.out)
+                 out=args.out, camera_latency=args.camera_latency / 1000.0)
     for key, label in (("feed_forward", "with heading feed-forward"),
                        ("no_feed_forward", "without feed-forward")):
         if key in r:
@@ -836,16 +842,18 @@ def cmd_eval_missions(args) -> int:
                          f"give numbers from 1 to {args.n}")
     which = f"missions {', '.join(map(str, sorted(set(args.only))))} of {args.n}" \
         if args.only else f"{args.n} missions"
+    late = f", the camera {args.camera_latency:.0f} ms late" if args.camera_latency else ""
     print(f"{which} on {', '.join(Path(p).stem for p in args.maps)} (seed "
-          f"{args.seed}{nobody}), perception: {Path(perception).name}{people}, {args.jobs} "
-          f"process(es)", flush=True)
+          f"{args.seed}{nobody}), perception: {Path(perception).name}{people}{late}, "
+          f"{args.jobs} process(es)", flush=True)
     if args.set:
         print("set: " + ", ".join(f"{g + '.' if g else ''}{f}={v}" for g, f, v in args.set),
               flush=True)
     result = evaluate(args.maps, args.n, args.seed, perception, args.jobs, args.out,
                       progress=lambda line: print(line, flush=True), detector=args.detector,
                       config=_flight_config(args), walkers=not args.no_walkers,
-                      only=args.only, record=args.record)
+                      only=args.only, record=args.record,
+                      camera_latency=args.camera_latency / 1000.0)
     causes = ", ".join(f"{k} {v}" for k, v in result["failures"].items()) or "none"
     print(f"success {result['successes']}/{result['missions']} "
           f"({100 * result['success_rate']:.0f} %), collisions {result['collisions']}, "
@@ -882,7 +890,7 @@ def cmd_camera_check(args) -> int:
         loop = asyncio.get_running_loop()
         t0 = loop.time()
         try:
-            first = await asyncio.wait_for(cam.frames.next(), 5.0)
+            first = await cam.frames.next(timeout=5.0)
         except TimeoutError:
             await cam.close()
             raise CameraError(f"camera {args.camera} opened but sent no frame in 5 s: is the "
@@ -902,6 +910,44 @@ def cmd_camera_check(args) -> int:
         print("  the picture is frozen: the same frame again and again")
     if health.ended:
         print(f"  the source ended: {health.error}")
+    return 0
+
+
+def cmd_camera_latency(args) -> int:
+    import asyncio
+    import math
+
+    from .maps import load_map
+
+    m = load_map(args.map)
+    if args.dry_run:
+        from .sim.dryrun import dry_run_latency
+        print(f"dry run: a simulated receiver {args.simulate:.0f} ms late, its frames stamped "
+              f"when they arrive, as an uncalibrated capture's")
+        result, error = dry_run_latency(m, seed=args.seed, latency=args.simulate / 1000.0,
+                                        fly=not args.by_hand, seconds=args.seconds,
+                                        progress=_say)
+        if error is not None:
+            raise error
+    else:
+        from .camera import CaptureCamera, parse_source
+        from .camera_latency import measure
+        from .drone import Drone
+        place = m.place(args.start) if args.start else m.start
+        result = asyncio.run(measure(
+            Drone(mode="stream"), args.uri, CaptureCamera(parse_source(args.camera)),
+            _obstacle_model(args) if not args.by_hand else None, m,
+            (place.xy[0], place.xy[1], args.facing), hfov_deg=args.fov, fly=not args.by_hand,
+            seconds=args.seconds, progress=_say))
+    print(result.summary())
+    ms = round(1000 * result.latency_s)
+    print(f"fly and follow with --camera-latency {max(ms, 0)}")
+    if args.json:
+        print(json.dumps({"latency_ms": ms, "correlation": round(result.correlation, 3),
+                          "kept": round(result.kept, 3),
+                          "segments_ms": [round(1000 * v) for v in result.segments_s],
+                          "frames": result.frames,
+                          "turn_deg_s": round(math.degrees(result.turn_rad_s), 1)}))
     return 0
 
 
@@ -1051,6 +1097,12 @@ def _train_parser(train_sub, kind: str, help: str, description: str, *, epochs: 
     return p
 
 
+CAMERA_LATENCY_HELP = ("the camera's latency, ms from the picture to its read (the receiver's "
+                       "digitiser, USB, decoding; `groundstation camera latency` measures "
+                       "it): frames are stamped when the picture was taken. Dry runs "
+                       "simulate a receiver this late (default 0)")
+
+
 def _group(sub, name: str, help: str, metavar: str):
     """A command with sub-commands (``sim serve``, ``train depth`` …): alone, it prints help."""
     group = sub.add_parser(name, help=help)
@@ -1088,6 +1140,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="fly in the world built from this corridor map (walls, obstacles, "
                             "people: collisions crash the drone, the Multi-ranger sees them); "
                             "the drone starts at the map's first place")
+    serve.add_argument("--camera-latency", type=_number(0.0, 300.0), default=0.0, metavar="MS",
+                       help="with --video-port: each frame is served this late, as a "
+                            "5.8 GHz receiver on USB delivers it (default 0)")
     serve.add_argument("--video-port", type=_port_or_zero, metavar="PORT",
                        help="also serve each drone's FPV camera (needs --map) as an MJPEG "
                             "stream at http://HOST:PORT/fpv.mjpg, drone i on PORT + i (0: "
@@ -1205,6 +1260,8 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--fov", type=_number(40.0, 150.0), default=90.0,
                      help="horizontal field of view of the camera, degrees: a person's range "
                           "from their size needs it; dry runs simulate it (default 90)")
+    fly.add_argument("--camera-latency", type=_number(0.0, 300.0), default=0.0, metavar="MS",
+                     help=CAMERA_LATENCY_HELP)
     fly.add_argument("--clean-camera", action="store_true",
                      help="dry runs: no analog-video artefacts (noise, blur, dropouts)")
     fly.add_argument("--realtime", action="store_true",
@@ -1270,6 +1327,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="real flights: video device index, file or URL (default 0)")
     follow.add_argument("--fov", type=_number(40.0, 150.0), default=90.0,
                         help="real camera: horizontal field of view, degrees (90)")
+    follow.add_argument("--camera-latency", type=_number(0.0, 300.0), default=0.0,
+                        metavar="MS", help=CAMERA_LATENCY_HELP)
     follow.add_argument("--width", type=_positive_int, default=256,
                         help="real camera: frame width in pixels the detector sees (256)")
     follow.add_argument("--from", dest="start", metavar="PLACE",
@@ -1505,6 +1564,9 @@ def build_parser() -> argparse.ArgumentParser:
     efollow.add_argument("--no-ablation", action="store_true",
                          help="only with feed-forward (half the time)")
     efollow.add_argument("--jobs", type=_positive_int, default=2, help="processes (2)")
+    efollow.add_argument("--camera-latency", type=_number(0.0, 300.0), default=0.0,
+                         metavar="MS", help="the simulated receiver hands each frame over this "
+                                            "late, stamped when taken (default 0)")
     efollow.add_argument("--out", metavar="DIR", help="write walks.jsonl here")
     efollow.add_argument("--json", action="store_true", help="last line: one JSON object")
     efollow.set_defaults(func=cmd_eval_follow)
@@ -1545,6 +1607,9 @@ def build_parser() -> argparse.ArgumentParser:
     emissions.add_argument("--only", type=_mission_numbers, metavar="N,N,…",
                            help="fly just these missions of the --n (1-based, as `eval "
                                 "compare` numbers them): to fly a failed one again")
+    emissions.add_argument("--camera-latency", type=_number(0.0, 300.0), default=0.0,
+                           metavar="MS", help="the simulated receiver hands each frame over "
+                                              "this late, stamped when taken (default 0)")
     emissions.add_argument("--jobs", type=_positive_int, default=2,
                            help="missions flown at once, one process each (default 2)")
     emissions.add_argument("--out", metavar="DIR",
@@ -1613,6 +1678,45 @@ def build_parser() -> argparse.ArgumentParser:
                         help="device index, video file or URL (default 0)")
     ccheck.add_argument("--seconds", type=_seconds, default=3.0, help="how long to read (3 s)")
     ccheck.set_defaults(func=cmd_camera_check)
+    clat = camera_sub.add_parser(
+        "latency", help="measure how late the FPV picture arrives (for --camera-latency)",
+        description="Measure the camera's latency — from the picture to OpenCV's read "
+                    "returning it (the receiver's digitiser, USB, decoding) — on the drone "
+                    "itself: it hovers where it stands and turns left and right for a few "
+                    "seconds (or, with --by-hand, stays down while you turn it), and the "
+                    "picture's turning is lined up with the gyro's. Prints the value to give "
+                    "fly and follow as --camera-latency. Needs a lit, textured view a metre "
+                    "or more away. Exit 6 if the picture does not follow the turns.")
+    where = clat.add_mutually_exclusive_group(required=True)
+    where.add_argument("--uri", help="the drone, e.g. radio://0/80/2M/E7E7E7E7E7")
+    where.add_argument("--dry-run", action="store_true",
+                       help="rehearse on the simulator, its receiver --simulate ms late")
+    clat.add_argument("--camera", default="0", metavar="SRC",
+                      help="video device index or URL (default 0)")
+    clat.add_argument("--by-hand", action="store_true",
+                      help="do not take off: turn the powered drone by hand, a quarter turn "
+                           "each way about once a second, for the whole --seconds")
+    clat.add_argument("--seconds", type=_number(5.0, 60.0), default=12.0,
+                      help="how long to turn (default 12 s)")
+    clat.add_argument("--fov", type=_number(40.0, 150.0), default=90.0,
+                      help="horizontal field of view of the camera, degrees (default 90)")
+    clat.add_argument("--map", default=DEFAULT_MAP, metavar="FILE",
+                      help=f"the map the drone stands on (default {DEFAULT_MAP}); it hovers "
+                           f"at its cruise height")
+    clat.add_argument("--from", dest="start", metavar="PLACE",
+                      help="where the drone stands (default: the map's first place)")
+    clat.add_argument("--facing", type=float, default=0.0, metavar="DEG",
+                      help="its heading on the map, degrees counter-clockwise from +x "
+                           "(default 0)")
+    clat.add_argument("--perception", default="nsidora", metavar="MODEL",
+                      help="what watches for obstacles while it hovers (default nsidora)")
+    clat.add_argument("--simulate", type=_number(0.0, 300.0), default=80.0, metavar="MS",
+                      help="dry runs: the simulated receiver's latency (default 80 ms)")
+    clat.add_argument("--seed", type=int, default=0, help="dry runs: the world's seed")
+    clat.add_argument("--json", action="store_true",
+                      help="end with one JSON line: latency_ms, correlation, kept, "
+                           "segments_ms, frames, turn_deg_s")
+    clat.set_defaults(func=cmd_camera_latency)
 
     model_sub = _group(sub, "model", "inspect a trained model file", "MODELCOMMAND")
     mcheck = model_sub.add_parser(

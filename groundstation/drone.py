@@ -361,7 +361,7 @@ class Drone:
 
     async def _fresh_status(self, timeout: float = 2.0) -> Status:
         try:
-            return await asyncio.wait_for(self.telemetry.status_channel.next(), timeout)
+            return await self.telemetry.status_channel.next(timeout=timeout)
         except TimeoutError:
             raise ConnectError("no telemetry from the Crazyflie: the link is not responding") from None
 
@@ -430,9 +430,13 @@ class Drone:
                 deadline = loop.time()
                 delay = 0.0
             try:  # the period ends, or a new setpoint cuts it short
-                await asyncio.wait_for(changed.wait(), max(delay, 0.0))
+                # asyncio.timeout, not wait_for: on Python 3.11 wait_for swallows a cancel
+                # that comes with a new setpoint, and _stop_stream then waits for ever on a
+                # stream that goes on sending (the drone hovers until its battery is flat).
+                async with asyncio.timeout(max(delay, 0.0)):
+                    await changed.wait()
                 deadline = loop.time()
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 pass
 
     async def _fly_onboard(self) -> None:
@@ -525,7 +529,7 @@ class Drone:
 
     async def _fresh_pose(self, timeout: float = 2.0) -> Pose:
         try:
-            return await asyncio.wait_for(self.telemetry.pose_channel.next(), timeout)
+            return await self.telemetry.pose_channel.next(timeout=timeout)
         except TimeoutError:
             raise ConnectError("no position telemetry: the link is not responding") from None
 
@@ -541,7 +545,7 @@ class Drone:
     async def status_now(self, timeout: float = 1.0) -> Status | None:
         """The next status report, or None if none comes within ``timeout``."""
         with contextlib.suppress(TimeoutError):
-            return await asyncio.wait_for(self.telemetry.status_channel.next(), timeout)
+            return await self.telemetry.status_channel.next(timeout=timeout)
         return None
 
     async def reconnect(self, timeout: float = 2.0) -> None:

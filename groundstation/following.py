@@ -166,7 +166,7 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
                     progress(status_line(now - t_takeoff, cmd, track, people.name, pose))
             # Event-driven: a new person track is acted on at once, not at the next tick.
             seen = tracks.version
-            try:
+            try:  # (wait_for's extra task is part of every follow flight's timing: kept)
                 await asyncio.wait_for(tracks.next(seen), max(0.0, next_tick - loop.time()))
             except asyncio.TimeoutError:
                 pass

@@ -404,5 +404,5 @@ def _where(drone: Drone) -> str:
 
 async def _settled_pose(drone: Drone) -> Pose | None:
     with contextlib.suppress(Exception):
-        return await asyncio.wait_for(drone.telemetry.pose_channel.next(), 1.0)
+        return await drone.telemetry.pose_channel.next(timeout=1.0)
     return drone.telemetry.pose_channel.value

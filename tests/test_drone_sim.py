@@ -183,6 +183,28 @@ def test_stream_sends_a_changed_setpoint_at_once_and_keeps_its_rate(lockstep):
     assert min(b - a for a, b in zip(sends, sends[1:]) if a >= same - 0.001) > 0.015
 
 
+def test_landing_right_after_a_new_setpoint_stops_the_stream(lockstep):
+    # A new setpoint wakes the stream in the same loop iteration as the landing cancels it.
+    # With asyncio.wait_for (Python 3.11) the cancel was swallowed: the stream sent on and
+    # land() waited for it for ever, the drone hovering until its battery was flat.
+    async def flight(uri, sim):
+        drone = await connected(uri, mode="stream", rate_hz=50.0)
+        loop = asyncio.get_running_loop()
+        try:
+            await drone.preflight()
+            await drone.takeoff(1.0)
+            await asyncio.sleep(0.2137)  # off the stream's 20 ms grid
+            drone.set_hover(yaw_rate=30.0)
+            started = loop.time()
+            await asyncio.wait_for(drone.land(), 10.0)
+            return loop.time() - started, sim.truth()
+        finally:
+            await drone.disconnect()
+
+    (took, end), _ = lockstep(flight)
+    assert took < 5.0 and end["on_ground"] and not end["motors"]
+
+
 def test_watchdog_levels_then_locks_when_stream_stops(lockstep):
     async def flight(uri, sim):
         drone = await connected(uri, mode="stream")

@@ -64,13 +64,21 @@ class Artefacts:
 
 
 class SimCamera(FrameSource):
-    """Renders ``world`` from the true pose of ``sim`` every 1/``fps`` s of loop time."""
+    """Renders ``world`` from the true pose of ``sim`` every 1/``fps`` s of loop time.
+
+    ``latency``: seconds from the picture to the ground station, as a 5.8 GHz receiver's
+    digitiser and USB add them (50–150 ms); each frame is handed over that long after it was
+    rendered. ``stamped``: the ground station knows that latency (``--camera-latency``) and
+    stamps the frame with when it was taken; False stamps it when it arrives, as a capture
+    that is not told does."""
 
     def __init__(self, world, sim, *, fps: float = 15.0, artefacts: Artefacts = Artefacts(),
-                 seed: int = 0, people_truth: bool = False):
+                 seed: int = 0, people_truth: bool = False, latency: float = 0.0,
+                 stamped: bool = True):
         self.name = "sim-fpv"
         super().__init__()
         self.world, self.sim, self.fps = world, sim, fps
+        self.latency, self.stamped = latency, stamped
         self.artefacts = artefacts
         self.rng = np.random.default_rng([seed, 3])
         self._task: asyncio.Task | None = None
@@ -120,14 +128,24 @@ class SimCamera(FrameSource):
                 image = np.zeros_like(image)
             last = image
             self.render_s.append(took)
-            self.arrivals.append((t, loop.time()))
-            self.count += 1
-            self._note_picture(t, image)
-            self.frames.publish(Frame(t, image, self.count, self.name,
-                                      WindowDistances(t, *truth.as_tuple(), "simulator"),
-                                      self._people))
+            if self.latency > 0:
+                loop.call_at(t + self.latency, self._hand_over, t, image, truth, self._people)
+            else:
+                self._hand_over(t, image, truth, self._people)
             due += period
             await asyncio.sleep(max(0.0, due - loop.time()))
+
+    def _hand_over(self, t: float, image: np.ndarray, truth: WindowDistances,
+                   people: tuple) -> None:
+        if self._task is None or self._task.done():
+            return  # closed while the frame was on its way
+        arrived = asyncio.get_running_loop().time()
+        self.arrivals.append((t, arrived))
+        stamp = t if self.stamped else arrived
+        self.count += 1
+        self._note_picture(stamp, image)
+        self.frames.publish(Frame(stamp, image, self.count, self.name,
+                                  WindowDistances(stamp, *truth.as_tuple(), "simulator"), people))
 
     async def close(self) -> None:
         if self._task is not None:

@@ -54,11 +54,12 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
             safety: SafetyConfig = SafetyConfig(), mode: str = "onboard",
             faults: list[Fault] = (), realtime: bool = False,
             limit_s: float | None = None, recorder=None,
-            multiranger: bool = False) -> DryRunResult:
+            multiranger: bool = False, camera_latency: float = 0.0) -> DryRunResult:
     """Fly ``route`` in the simulator. Flight failures are returned in ``error`` (the drone is
     down by then), not raised, so callers can look at what happened. ``recorder``: a
     FlightRecorder (``fly --record``); ``multiranger``: the drone carries that deck (its ranges
-    are logged, and recorded)."""
+    are logged, and recorded); ``camera_latency``: seconds the simulated receiver hands each
+    frame over late (stamped with when it was taken, as ``fly --camera-latency`` does)."""
     import time
     wall0 = time.monotonic()
     start, first = route.legs[0].start, route.legs[0].end
@@ -68,7 +69,7 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
     sim = SimCrazyflie(seed, start=(start.xy[0], start.xy[1], 0.0, heading), world=world,
                        name=f"dry-run-{seed}", multiranger=multiranger)
     uri = register(sim, f"dry-run-{seed}")
-    cam = SimCamera(world, sim, fps=fps, artefacts=artefacts, seed=seed)
+    cam = SimCamera(world, sim, fps=fps, artefacts=artefacts, seed=seed, latency=camera_latency)
     model = model or OracleDistances()
     faults = list(faults)
     if Injector.wraps_model(faults):
@@ -173,11 +174,13 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
                    progress: Callable[[str], None] = print, fps: float = 15.0,
                    artefacts: Artefacts = Artefacts(), extra_people: bool = True,
                    realtime: bool = False, start_after: float = 4.0,
-                   mode: str = "onboard", recorder=None) -> FollowRunResult:
+                   mode: str = "onboard", recorder=None,
+                   camera_latency: float = 0.0) -> FollowRunResult:
     """Follow a simulated person walking ``walk`` ((path, start) from :func:`follow_walk`,
     generated from ``seed`` if None) with the real follow flight. ``detector``: what
     ``perception.people.make_detector`` takes, or "oracle" (the exact boxes);
-    ``heading_model``: a checkpoint path or None (no heading: no feed-forward)."""
+    ``heading_model``: a checkpoint path or None (no heading: no feed-forward);
+    ``camera_latency`` as :func:`dry_run`'s."""
     import time
 
     import numpy as np
@@ -200,7 +203,7 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
                        name=f"follow-{seed}")
     uri = register(sim, f"follow-{seed}")
     cam = SimCamera(world, sim, fps=fps, artefacts=artefacts, seed=seed,
-                    people_truth=detector == "oracle")
+                    people_truth=detector == "oracle", latency=camera_latency)
     det = OracleDetector() if detector == "oracle" else make_detector(detector)
     est = HeadingEstimator(heading_model) if heading_model else None
     people = PersonPerception(det, est, world.camera.focal_px)
@@ -244,3 +247,28 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
                            float(np.mean(errors)) if errors else math.inf, int(sim.crashed),
                            sim.crash_reason, person.length, trajectory, sim.t,
                            time.monotonic() - wall0, dict(cam.arrivals))
+
+
+def dry_run_latency(m: CorridorMap, *, seed: int = 0, latency: float = 0.08, fly: bool = True,
+                    seconds: float = 12.0, model: ObstacleModel | None = None, fps: float = 30.0,
+                    progress: Callable[[str], None] = print, realtime: bool = False):
+    """``groundstation camera latency`` against a simulated drone whose receiver hands frames
+    over ``latency`` s late, unstamped (as a capture not told of its latency): (the
+    ``camera_latency.Latency`` measured or None, its GroundstationError or None)."""
+    from .. import camera_latency
+
+    place = m.start
+    world = MapWorld(m, seed)
+    world.drone_starts_at(*place.xy)
+    sim = SimCrazyflie(seed, start=(place.xy[0], place.xy[1], 0.0, 0.0), world=world,
+                       name=f"latency-{seed}")
+    uri = register(sim, f"latency-{seed}")
+    cam = SimCamera(world, sim, fps=fps, seed=seed, latency=latency, stamped=False)
+
+    async def flight():
+        return await camera_latency.measure(
+            Drone(mode="stream"), uri, cam, model or OracleDistances(), m,
+            (place.xy[0], place.xy[1], 0.0),
+            hfov_deg=world.camera.hfov_deg, fly=fly, seconds=seconds, progress=progress)
+
+    return _simulate(flight, sim, uri, realtime)

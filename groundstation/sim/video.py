@@ -11,10 +11,12 @@ CrazySim is: the ground station then runs alone, as in a real flight (``bench pi
 
 One render thread draws the view every 1/fps s from the simulated drone's true pose (with
 the camera's analog artefacts) and encodes it once; each client gets the newest picture and
-skips the ones it was too slow for, as a receiver does.
+skips the ones it was too slow for, as a receiver does. A camera with a ``latency`` has each
+picture served that long after it was drawn.
 """
 from __future__ import annotations
 
+import collections
 import threading
 import time
 
@@ -56,16 +58,24 @@ class VideoServer:
 
     def _render(self) -> None:
         period, due = 1.0 / self.camera.fps, time.monotonic()
+        latency = getattr(self.camera, "latency", 0.0)
+        waiting: collections.deque[tuple[float, bytes]] = collections.deque()  # (when, JPEG)
         try:
             while not self._stop.is_set():
-                started = time.perf_counter()
-                image, _, _ = self.camera.capture()
-                ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.quality])
-                self.render_s.append(time.perf_counter() - started)
-                if ok:
-                    self._mjpeg.publish(jpeg.tobytes())
-                due += period
-                self._stop.wait(max(0.0, due - time.monotonic()))
+                now = time.monotonic()
+                if now >= due:
+                    started = time.perf_counter()
+                    image, _, _ = self.camera.capture()
+                    ok, jpeg = cv2.imencode(".jpg", image,
+                                            [cv2.IMWRITE_JPEG_QUALITY, self.quality])
+                    self.render_s.append(time.perf_counter() - started)
+                    if ok:
+                        waiting.append((now + latency, jpeg.tobytes()))
+                    due += period
+                while waiting and waiting[0][0] <= time.monotonic():
+                    self._mjpeg.publish(waiting.popleft()[1])
+                wake = min(due, waiting[0][0]) if waiting else due
+                self._stop.wait(max(0.0, wake - time.monotonic()))
         except Exception as exc:  # noqa: BLE001 - a dead camera ends the stream, and says why
             # viewers see the stream end, as when a receiver loses power
             self._mjpeg.end(f"the camera's render failed: {exc.__class__.__name__}: {exc}")
