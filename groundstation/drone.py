@@ -478,8 +478,9 @@ class Drone:
         task, self._stream_task = self._stream_task, None
         if task is not None:
             task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
+            # asyncio.wait, not a suppressed ``await task``: a cancel of the caller itself
+            # (a flight being stopped) still reaches it.
+            await asyncio.wait({task})
 
     async def hold(self, z: float | None = None) -> None:
         """Stop moving, keep height."""

@@ -380,3 +380,25 @@ def test_link_quality_and_latency_reach_telemetry(lockstep):
     assert all(s.connected for s in seen)
     assert max(s.quality or 0 for s in seen) == 100.0
     assert min(s.latency_ms for s in seen if s.latency_ms is not None) >= 0
+
+
+def test_a_caller_cancelled_while_stopping_the_stream_is_cancelled(lockstep):
+    async def flight(uri, sim):
+        drone = await connected(uri, mode="stream", rate_hz=50.0)
+        try:
+            await drone.preflight()
+            await drone.takeoff(1.0)
+            stopping = asyncio.create_task(drone._stop_stream())
+            await asyncio.sleep(0)
+            stopping.cancel()
+            try:
+                await stopping
+                return "finished"
+            except asyncio.CancelledError:
+                return "cancelled"
+        finally:
+            await drone.land()
+            await drone.disconnect()
+
+    outcome, _ = lockstep(flight)
+    assert outcome == "cancelled"
