@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from .errors import CameraError
-from .types import Frame, Pose
+from .types import Pose
 
 WIDTH = 256  # pictures are shifted at this width (the FPV frame's; larger ones are shrunk)
 MAX_LAG_S = 0.4  # no receiver worth flying with is later than this
@@ -165,8 +165,9 @@ def estimate(poses: list[Pose], frames: list[tuple[float, np.ndarray]], hfov_deg
     return Latency(lag, corr, kept / len(picture[0]), tuple(parts), len(frames), turn)
 
 
-async def record(drone, camera, seconds: float, turn=None, height: float | None = None,
-                 check=None) -> tuple[list[Pose], list[tuple[float, np.ndarray]]]:
+async def record(drone, camera, seconds: float, turn: bool = False,
+                 height: float | None = None, check=None
+                 ) -> tuple[list[Pose], list[tuple[float, np.ndarray]]]:
     """``seconds`` of poses and frames; ``turn``: fly the wiggle (the drone is airborne and
     streaming) — ``check()`` is asked each tick whether to hold still instead (safety)."""
     loop = asyncio.get_running_loop()
@@ -179,7 +180,6 @@ async def record(drone, camera, seconds: float, turn=None, height: float | None 
 
     async def keep_frames():
         async for frame in camera.frames:
-            frame: Frame
             frames.append((frame.t, frame.image))
 
     tasks = [asyncio.create_task(keep_poses()), asyncio.create_task(keep_frames())]
