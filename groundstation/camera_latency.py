@@ -31,7 +31,8 @@ MAX_LAG_S = 0.4  # no receiver worth flying with is later than this
 MIN_LAG_S = -0.05  # below zero only to see a clock error, not to be clamped at zero
 GRID_S = 0.0025  # both rates are resampled on this grid before they are lined up
 MIN_CORRELATION = 0.8  # below it, the picture did not follow the turns well enough to tell
-MIN_TURN_RAD_S = 0.3  # the turns' RMS rate needed (about 17°/s)
+MIN_TURN_RAD_S = 0.15  # the turns' RMS rate needed (about 9°/s; on-board segments smooth
+# the wiggle to ~16°/s RMS, a hand turns faster)
 # The turn rate flown, deg/s: three sines whose sum never repeats within a lag's range.
 WIGGLE = ((45.0, 0.35, 0.0), (30.0, 0.8, 1.0), (20.0, 1.45, 2.0))  # amplitude, Hz, phase
 

@@ -935,7 +935,7 @@ def cmd_camera_latency(args) -> int:
         from .drone import Drone
         place = m.place(args.start) if args.start else m.start
         result = asyncio.run(measure(
-            Drone(mode="stream"), args.uri, CaptureCamera(parse_source(args.camera)),
+            Drone(), args.uri, CaptureCamera(parse_source(args.camera)),
             _obstacle_model(args) if not args.by_hand else None, m,
             (place.xy[0], place.xy[1], args.facing), hfov_deg=args.fov, fly=not args.by_hand,
             seconds=args.seconds, progress=_say))

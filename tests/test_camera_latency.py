@@ -147,7 +147,7 @@ def test_camera_latency_dry_run_measures_the_simulated_receiver(capsys):
                    "--json"])
     out = capsys.readouterr().out
     r = json.loads(out.strip().splitlines()[-1])
-    assert rc == 0 and 112 <= r["latency_ms"] <= 132, out  # +3 ms: the simulator's log tick
+    assert rc == 0 and 110 <= r["latency_ms"] <= 130, out
     assert f"--camera-latency {r['latency_ms']}" in out
     assert r["correlation"] > 0.9 and r["frames"] > 200
 

@@ -267,7 +267,7 @@ def dry_run_latency(m: CorridorMap, *, seed: int = 0, latency: float = 0.08, fly
 
     async def flight():
         return await camera_latency.measure(
-            Drone(mode="stream"), uri, cam, model or OracleDistances(), m,
+            Drone(), uri, cam, model or OracleDistances(), m,
             (place.xy[0], place.xy[1], 0.0),
             hfov_deg=world.camera.hfov_deg, fly=fly, seconds=seconds, progress=progress)
 
