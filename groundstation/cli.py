@@ -161,7 +161,7 @@ def cmd_sim_serve(args) -> int:
             for i, sim in enumerate(sims):
                 videos.append(VideoServer(
                     SimCamera(worlds[i], sim, fps=args.fps, seed=args.seed + i,
-                              latency=args.camera_latency / 1000.0),
+                              latency=args.camera_latency),
                     host=args.host, port=args.video_port + i if args.video_port else 0))
         server = UdpServer(sims, host=args.host, port=args.port).start()
     except OSError as e:
@@ -372,7 +372,7 @@ def cmd_fly(args) -> int:
     info = {"kind": "fly", "map": str(m.source), "route": [p.id for p in route.places],
             "obstacles": model.name if model else "oracle", "dry_run": args.dry_run,
             "uri": args.uri, "seed": args.seed if args.dry_run else None,
-            "camera_latency_ms": args.camera_latency}
+            "camera_latency_ms": 1000 * args.camera_latency}
     with _recording(args, info) as (rec, say):
         if not args.dry_run:
             return _fly_real(args, m, route, goal, model, rec, say)
@@ -453,7 +453,7 @@ def _fly_real(args, m, route, goal, model, rec, say) -> int:
     from .mission import fly_to
 
     say(f"flying {args.uri} on {model.name}, camera {args.camera}")
-    camera = CaptureCamera(parse_source(args.camera), latency=args.camera_latency / 1000.0)
+    camera = CaptureCamera(parse_source(args.camera), latency=args.camera_latency)
     asyncio.run(fly_to(Drone(mode=args.mode), args.uri, camera,
                        model, m, route, progress=say,
                        config=_flight_config(args, cruise=args.speed), safety=args.safety,
@@ -478,16 +478,15 @@ def _fly_dry_run(args, m, route, goal, model, rec, say) -> int:
 
     seen = "oracle (the simulator's exact distances)" if model is None else \
         f"{model.name} ({getattr(model, 'backend', 'python')})"
-    late = f", the camera {args.camera_latency:.0f} ms late" if args.camera_latency else ""
     say(f"dry run: simulated Crazyflie (seed {args.seed}) under cflib, MuJoCo world from "
-        f"{m.source}, perception: {seen}{late}")
+        f"{m.source}, perception: {seen}{_late(args)}")
     result = dry_run(m, route, seed=args.seed, model=model, progress=say, recorder=rec,
                      multiranger=args.multiranger,
                      camera=CameraSpec(hfov_deg=args.fov),
                      artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
                      config=_flight_config(args, cruise=args.speed), realtime=args.realtime,
                      limit_s=args.timeout, faults=args.inject, mode=args.mode,
-                     safety=args.safety, camera_latency=args.camera_latency / 1000.0)
+                     safety=args.safety, camera_latency=args.camera_latency)
     speed = result.sim_time_s / max(result.wall_s, 1e-9)
     say(f"dry run: {result.sim_time_s:.1f} s simulated in {result.wall_s:.1f} s wall "
         f"({speed:.1f}× real time); the drone is {result.truth_miss_m:.2f} m from {goal.id}"
@@ -540,7 +539,7 @@ def cmd_follow(args) -> int:
     info = {"kind": "follow", "map": str(m.source), "detector": args.detector,
             "heading": heading, "obstacles": model.name if model else "oracle",
             "dry_run": args.dry_run, "uri": args.uri, "seed": args.seed if args.dry_run else None,
-            "people": True, "camera_latency_ms": args.camera_latency}
+            "people": True, "camera_latency_ms": 1000 * args.camera_latency}
     with _recording(args, info) as (rec, say):
         if args.dry_run:
             return _follow_dry_run(args, m, model, heading, rec, say)
@@ -564,7 +563,7 @@ def _follow_real(args, m, model, heading, rec, say) -> int:
     from .drone import Drone
     from .following import follow_person
 
-    camera = CaptureCamera(parse_source(args.camera), latency=args.camera_latency / 1000.0)
+    camera = CaptureCamera(parse_source(args.camera), latency=args.camera_latency)
     focal = (args.width / 2) / math.tan(math.radians(args.fov) / 2)
     people = _people_perception(args, heading, focal)
     start = (m.place(args.start) if args.start else m.start).xy
@@ -600,9 +599,8 @@ def _follow_dry_run(args, m, model, heading, rec, say) -> int:
         if not m.is_free(walk[1][0], walk[1][1], margin=0.2):
             walk = ([(x0 + 2.2 * math.cos(u), y0 + 2.2 * math.sin(u))] + [tuple(q) for q in p.path[1:]],
                     (x0, y0, math.degrees(u)))
-    late = f"; the camera {args.camera_latency:.0f} ms late" if args.camera_latency else ""
-    say(f"{m.name}: dry run, following a simulated walker (seed {args.seed}){late}; detector "
-        f"{args.detector}, heading {'off' if heading is None else heading}, obstacles "
+    say(f"{m.name}: dry run, following a simulated walker (seed {args.seed}){_late(args)}; "
+        f"detector {args.detector}, heading {'off' if heading is None else heading}, obstacles "
         f"{model.name if model else 'oracle'}")
     r = dry_run_follow(m, seed=args.seed, walk=walk, distance=args.distance,
                        detector=args.detector, heading_model=heading, model=model,
@@ -610,7 +608,7 @@ def _follow_dry_run(args, m, model, heading, rec, say) -> int:
                        progress=say, recorder=rec,
                        artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
                        realtime=args.realtime, extra_people=not args.alone,
-                       camera_latency=args.camera_latency / 1000.0)
+                       camera_latency=args.camera_latency)
     result = {"in_view": r.in_view, "distance_error_m": r.distance_error_m,
               "collisions": r.collisions, "walk_m": r.walk_m, "sim_time_s": round(r.sim_time_s, 2),
               "wall_s": round(r.wall_s, 2), "seed": args.seed, "map": m.name,
@@ -801,7 +799,7 @@ def cmd_eval_follow(args) -> int:
           flush=True)
     r = evaluate(args.maps, args.n, args.seed, args.detector, heading, perception, args.jobs,
                  not args.no_ablation, progress=lambda line: print(line, flush=True),
-                 out=args.out, camera_latency=args.camera_latency / 1000.0)
+                 out=args.out, camera_latency=args.camera_latency)
     for key, label in (("feed_forward", "with heading feed-forward"),
                        ("no_feed_forward", "without feed-forward")):
         if key in r:
@@ -842,9 +840,8 @@ def cmd_eval_missions(args) -> int:
                          f"give numbers from 1 to {args.n}")
     which = f"missions {', '.join(map(str, sorted(set(args.only))))} of {args.n}" \
         if args.only else f"{args.n} missions"
-    late = f", the camera {args.camera_latency:.0f} ms late" if args.camera_latency else ""
     print(f"{which} on {', '.join(Path(p).stem for p in args.maps)} (seed "
-          f"{args.seed}{nobody}), perception: {Path(perception).name}{people}{late}, "
+          f"{args.seed}{nobody}), perception: {Path(perception).name}{people}{_late(args)}, "
           f"{args.jobs} process(es)", flush=True)
     if args.set:
         print("set: " + ", ".join(f"{g + '.' if g else ''}{f}={v}" for g, f, v in args.set),
@@ -853,7 +850,7 @@ def cmd_eval_missions(args) -> int:
                       progress=lambda line: print(line, flush=True), detector=args.detector,
                       config=_flight_config(args), walkers=not args.no_walkers,
                       only=args.only, record=args.record,
-                      camera_latency=args.camera_latency / 1000.0)
+                      camera_latency=args.camera_latency)
     causes = ", ".join(f"{k} {v}" for k, v in result["failures"].items()) or "none"
     print(f"success {result['successes']}/{result['missions']} "
           f"({100 * result['success_rate']:.0f} %), collisions {result['collisions']}, "
@@ -1101,6 +1098,20 @@ CAMERA_LATENCY_HELP = ("the camera's latency, ms from the picture to its read (t
                        "digitiser, USB, decoding; `groundstation camera latency` measures "
                        "it): frames are stamped when the picture was taken. Dry runs "
                        "simulate a receiver this late (default 0)")
+SIMULATED_LATENCY_HELP = ("the simulated receiver hands each frame over this late, stamped "
+                          "when taken (default 0)")
+
+
+def _camera_latency_option(parser, help: str) -> None:
+    """``--camera-latency MS`` (0-300), kept in ``args.camera_latency`` in seconds."""
+    ms = _number(0.0, 300.0)
+    parser.add_argument("--camera-latency", type=lambda text: ms(text) / 1000.0, default=0.0,
+                        metavar="MS", help=help)
+
+
+def _late(args) -> str:
+    """", the camera N ms late" for a progress line, or nothing."""
+    return f", the camera {1000 * args.camera_latency:.0f} ms late" if args.camera_latency else ""
 
 
 def _group(sub, name: str, help: str, metavar: str):
@@ -1140,9 +1151,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="fly in the world built from this corridor map (walls, obstacles, "
                             "people: collisions crash the drone, the Multi-ranger sees them); "
                             "the drone starts at the map's first place")
-    serve.add_argument("--camera-latency", type=_number(0.0, 300.0), default=0.0, metavar="MS",
-                       help="with --video-port: each frame is served this late, as a "
-                            "5.8 GHz receiver on USB delivers it (default 0)")
+    _camera_latency_option(serve, "with --video-port: each frame is served this late, as a "
+                                  "5.8 GHz receiver on USB delivers it (default 0)")
     serve.add_argument("--video-port", type=_port_or_zero, metavar="PORT",
                        help="also serve each drone's FPV camera (needs --map) as an MJPEG "
                             "stream at http://HOST:PORT/fpv.mjpg, drone i on PORT + i (0: "
@@ -1260,8 +1270,7 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--fov", type=_number(40.0, 150.0), default=90.0,
                      help="horizontal field of view of the camera, degrees: a person's range "
                           "from their size needs it; dry runs simulate it (default 90)")
-    fly.add_argument("--camera-latency", type=_number(0.0, 300.0), default=0.0, metavar="MS",
-                     help=CAMERA_LATENCY_HELP)
+    _camera_latency_option(fly, CAMERA_LATENCY_HELP)
     fly.add_argument("--clean-camera", action="store_true",
                      help="dry runs: no analog-video artefacts (noise, blur, dropouts)")
     fly.add_argument("--realtime", action="store_true",
@@ -1327,8 +1336,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="real flights: video device index, file or URL (default 0)")
     follow.add_argument("--fov", type=_number(40.0, 150.0), default=90.0,
                         help="real camera: horizontal field of view, degrees (90)")
-    follow.add_argument("--camera-latency", type=_number(0.0, 300.0), default=0.0,
-                        metavar="MS", help=CAMERA_LATENCY_HELP)
+    _camera_latency_option(follow, CAMERA_LATENCY_HELP)
     follow.add_argument("--width", type=_positive_int, default=256,
                         help="real camera: frame width in pixels the detector sees (256)")
     follow.add_argument("--from", dest="start", metavar="PLACE",
@@ -1564,9 +1572,7 @@ def build_parser() -> argparse.ArgumentParser:
     efollow.add_argument("--no-ablation", action="store_true",
                          help="only with feed-forward (half the time)")
     efollow.add_argument("--jobs", type=_positive_int, default=2, help="processes (2)")
-    efollow.add_argument("--camera-latency", type=_number(0.0, 300.0), default=0.0,
-                         metavar="MS", help="the simulated receiver hands each frame over this "
-                                            "late, stamped when taken (default 0)")
+    _camera_latency_option(efollow, SIMULATED_LATENCY_HELP)
     efollow.add_argument("--out", metavar="DIR", help="write walks.jsonl here")
     efollow.add_argument("--json", action="store_true", help="last line: one JSON object")
     efollow.set_defaults(func=cmd_eval_follow)
@@ -1607,9 +1613,7 @@ def build_parser() -> argparse.ArgumentParser:
     emissions.add_argument("--only", type=_mission_numbers, metavar="N,N,…",
                            help="fly just these missions of the --n (1-based, as `eval "
                                 "compare` numbers them): to fly a failed one again")
-    emissions.add_argument("--camera-latency", type=_number(0.0, 300.0), default=0.0,
-                           metavar="MS", help="the simulated receiver hands each frame over "
-                                              "this late, stamped when taken (default 0)")
+    _camera_latency_option(emissions, SIMULATED_LATENCY_HELP)
     emissions.add_argument("--jobs", type=_positive_int, default=2,
                            help="missions flown at once, one process each (default 2)")
     emissions.add_argument("--out", metavar="DIR",

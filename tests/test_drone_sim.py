@@ -15,6 +15,18 @@ async def connected(uri, **kw):
     return drone
 
 
+async def streaming_at_1m(uri):
+    """A drone in stream mode (50 Hz), checked and hovering at 1 m."""
+    drone = await connected(uri, mode="stream", rate_hz=50.0)
+    try:
+        await drone.preflight()
+        await drone.takeoff(1.0)
+    except BaseException:
+        await drone.disconnect()
+        raise
+    return drone
+
+
 def test_connect_reads_tocs_and_params(lockstep):
     async def flight(uri, sim):
         drone = await connected(uri)
@@ -154,11 +166,9 @@ def test_takeoff_hover_move_and_land(lockstep):
 
 def test_stream_sends_a_changed_setpoint_at_once_and_keeps_its_rate(lockstep):
     async def flight(uri, sim):
-        drone = await connected(uri, mode="stream", rate_hz=50.0)
+        drone = await streaming_at_1m(uri)
         loop = asyncio.get_running_loop()
         try:
-            await drone.preflight()
-            await drone.takeoff(1.0)
             await asyncio.sleep(0.5)
             changes = []
             for k in range(10):
@@ -188,11 +198,9 @@ def test_landing_right_after_a_new_setpoint_stops_the_stream(lockstep):
     # With asyncio.wait_for (Python 3.11) the cancel was swallowed: the stream sent on and
     # land() waited for it for ever, the drone hovering until its battery was flat.
     async def flight(uri, sim):
-        drone = await connected(uri, mode="stream", rate_hz=50.0)
+        drone = await streaming_at_1m(uri)
         loop = asyncio.get_running_loop()
         try:
-            await drone.preflight()
-            await drone.takeoff(1.0)
             await asyncio.sleep(0.2137)  # off the stream's 20 ms grid
             drone.set_hover(yaw_rate=30.0)
             started = loop.time()
@@ -384,10 +392,8 @@ def test_link_quality_and_latency_reach_telemetry(lockstep):
 
 def test_a_caller_cancelled_while_stopping_the_stream_is_cancelled(lockstep):
     async def flight(uri, sim):
-        drone = await connected(uri, mode="stream", rate_hz=50.0)
+        drone = await streaming_at_1m(uri)
         try:
-            await drone.preflight()
-            await drone.takeoff(1.0)
             stopping = asyncio.create_task(drone._stop_stream())
             await asyncio.sleep(0)
             stopping.cancel()
