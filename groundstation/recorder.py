@@ -96,13 +96,15 @@ class FlightRecorder:
         f = new_folder(self.folder, "one per flight")
         try:
             f.mkdir(parents=True, exist_ok=True)
+            # First, so that a folder always says what it is: an evaluation's worker killed
+            # while opening the streams left one with no info.json (eval missions' SIGTERM test).
+            self._write_info()
             for name, fields in STREAMS.items():
                 if name == "people" and not self.info.get("people"):
                     continue
                 fh = open(f / f"{name}.csv", "w", newline="", buffering=1 << 16)
                 self._files[name], self._writers[name] = fh, csv.writer(fh)
                 self._writers[name].writerow(fields)
-            self._write_info()
         except OSError as exc:
             self._close_files()
             raise UsageError(f"--record {f}: cannot write there ({exc.strerror}); name a "
