@@ -226,6 +226,13 @@ PARALLAX_HELP = ("also measure the distance ahead by how fast it sweeps across t
 SIDE_PARALLAX_HELP = ("also measure the side windows' distances by how fast they sweep "
                       "across the picture as the drone slides (experimental, off by default; "
                       "docs/flight.md)")
+MULTIRANGER_HELP = ("dry runs: the simulated drone carries a Multi-ranger deck: its front, "
+                    "left and right ranges bound the obstacle distances (as on a real drone "
+                    "that reports one), and --record keeps all five (the centre window's "
+                    "label for `dataset depth --from-recording`)")
+IGNORE_MULTIRANGER_HELP = ("fly on the camera alone where the drone has a Multi-ranger deck "
+                           "(its ranges are still logged and recorded): to rehearse or "
+                           "compare the camera's obstacle distances")
 NO_RELOCALISE_HELP = ("fly on the Flow deck's position estimate as it is (by default it is "
                       "corrected across each corridor from where the side windows see its "
                       "walls; docs/flight.md)")
@@ -368,6 +375,7 @@ def cmd_fly(args) -> int:
     print(f"{m.name}: {names}{alias}, {route.length:.1f} m in {len(route.legs)} legs")
     if args.inject and not args.dry_run:
         raise UsageError("--inject needs --dry-run: faults are injected into the simulator")
+    _check_multiranger(args)
     model = _with_people(_obstacle_model(args), args.detector, args.fov)
     info = {"kind": "fly", "map": str(m.source), "route": [p.id for p in route.places],
             "obstacles": model.name if model else "oracle", "dry_run": args.dry_run,
@@ -457,7 +465,8 @@ def _fly_real(args, m, route, goal, model, rec, say) -> int:
     asyncio.run(fly_to(Drone(mode=args.mode), args.uri, camera,
                        model, m, route, progress=say,
                        config=_flight_config(args, cruise=args.speed), safety=args.safety,
-                       limit_s=args.timeout, recorder=rec))
+                       limit_s=args.timeout, recorder=rec, ranges=not args.ignore_multiranger,
+                       hfov_deg=args.fov))
     return 0
 
 
@@ -481,7 +490,7 @@ def _fly_dry_run(args, m, route, goal, model, rec, say) -> int:
     say(f"dry run: simulated Crazyflie (seed {args.seed}) under cflib, MuJoCo world from "
         f"{m.source}, perception: {seen}{_late(args)}")
     result = dry_run(m, route, seed=args.seed, model=model, progress=say, recorder=rec,
-                     multiranger=args.multiranger,
+                     multiranger=args.multiranger, ranges=not args.ignore_multiranger,
                      camera=CameraSpec(hfov_deg=args.fov),
                      artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
                      config=_flight_config(args, cruise=args.speed), realtime=args.realtime,
@@ -535,6 +544,7 @@ def cmd_follow(args) -> int:
                          "walk begins (--seed picks another walk, --walk map the map's person)")
     if args.start:
         m.place(args.start)  # an unknown place fails here, before the networks load
+    _check_multiranger(args)
     model = _obstacle_model(args)
     info = {"kind": "follow", "map": str(m.source), "detector": args.detector,
             "heading": heading, "obstacles": model.name if model else "oracle",
@@ -573,7 +583,7 @@ def _follow_real(args, m, model, heading, rec, say) -> int:
         Drone(), args.uri, camera, model, people, m, (start[0], start[1], args.facing),
         duration=args.duration, config=FollowConfig(distance=args.distance,
                                                     feed_forward=heading is not None),
-        progress=say, recorder=rec))
+        progress=say, recorder=rec, ranges=not args.ignore_multiranger, hfov_deg=args.fov))
     result = {"in_view": report.in_view, "distance_error_m": report.distance_error_m,
               "collisions": None, "flight_s": report.flight_s, "estimated": True}
     if args.json:
@@ -608,7 +618,8 @@ def _follow_dry_run(args, m, model, heading, rec, say) -> int:
                        progress=say, recorder=rec,
                        artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
                        realtime=args.realtime, extra_people=not args.alone,
-                       camera_latency=args.camera_latency)
+                       camera_latency=args.camera_latency, multiranger=args.multiranger,
+                       ranges=not args.ignore_multiranger)
     result = {"in_view": r.in_view, "distance_error_m": r.distance_error_m,
               "collisions": r.collisions, "walk_m": r.walk_m, "sim_time_s": round(r.sim_time_s, 2),
               "wall_s": round(r.wall_s, 2), "seed": args.seed, "map": m.name,
@@ -795,11 +806,13 @@ def cmd_eval_follow(args) -> int:
     perception = _model_path(args.perception)
     print(f"{args.n} walks per map on {', '.join(m.split('/')[-1] for m in args.maps)} (seed "
           f"{args.seed}), detector {args.detector}, heading {heading or 'none'}"
+          + (", Multi-ranger fitted" if args.multiranger else "")
           + (", with and without feed-forward" if heading and not args.no_ablation else ""),
           flush=True)
     r = evaluate(args.maps, args.n, args.seed, args.detector, heading, perception, args.jobs,
                  not args.no_ablation, progress=lambda line: print(line, flush=True),
-                 out=args.out, camera_latency=args.camera_latency)
+                 out=args.out, camera_latency=args.camera_latency,
+                 multiranger=args.multiranger)
     for key, label in (("feed_forward", "with heading feed-forward"),
                        ("no_feed_forward", "without feed-forward")):
         if key in r:
@@ -841,7 +854,8 @@ def cmd_eval_missions(args) -> int:
     which = f"missions {', '.join(map(str, sorted(set(args.only))))} of {args.n}" \
         if args.only else f"{args.n} missions"
     print(f"{which} on {', '.join(Path(p).stem for p in args.maps)} (seed "
-          f"{args.seed}{nobody}), perception: {Path(perception).name}{people}{_late(args)}, "
+          f"{args.seed}{nobody}), perception: {Path(perception).name}{people}"
+          f"{' + Multi-ranger' if args.multiranger else ''}{_late(args)}, "
           f"{args.jobs} process(es)", flush=True)
     if args.set:
         print("set: " + ", ".join(f"{g + '.' if g else ''}{f}={v}" for g, f, v in args.set),
@@ -850,15 +864,17 @@ def cmd_eval_missions(args) -> int:
                       progress=lambda line: print(line, flush=True), detector=args.detector,
                       config=_flight_config(args), walkers=not args.no_walkers,
                       only=args.only, record=args.record,
-                      camera_latency=args.camera_latency)
+                      camera_latency=args.camera_latency, multiranger=args.multiranger)
     causes = ", ".join(f"{k} {v}" for k, v in result["failures"].items()) or "none"
     print(f"success {result['successes']}/{result['missions']} "
           f"({100 * result['success_rate']:.0f} %), collisions {result['collisions']}, "
           f"failures: {causes}")
     if result["mean_flight_s"] is not None:
+        def f2(key):  # None where no mission measured it (a route of 0 m, never airborne)
+            return "n/a" if result[key] is None else f"{result[key]:.2f}"
         print(f"mean flight {result['mean_flight_s']:.1f} s, path/route "
-              f"{result['path_over_route']:.2f}, least clearance {result['min_clearance_m']:.2f} m "
-              f"(median of missions {result['median_min_clearance_m']:.2f} m), "
+              f"{f2('path_over_route')}, least clearance {f2('min_clearance_m')} m "
+              f"(median of missions {f2('median_min_clearance_m')} m), "
               f"{result['wall_s']:.0f} s wall" + (f"; logs in {args.out}" if args.out else ""))
     if args.json:
         print(json.dumps(result))
@@ -1109,6 +1125,12 @@ def _camera_latency_option(parser, help: str) -> None:
                         metavar="MS", help=help)
 
 
+def _check_multiranger(args) -> None:
+    if args.multiranger and not args.dry_run:
+        raise UsageError("--multiranger is for dry runs (it fits the simulated drone with the "
+                         "deck); a real drone's Multi-ranger is found and used by itself")
+
+
 def _late(args) -> str:
     """", the camera N ms late" for a progress line, or nothing."""
     return f", the camera {1000 * args.camera_latency:.0f} ms late" if args.camera_latency else ""
@@ -1292,10 +1314,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "(default 30 s + 3× the cruise time of the route)")
     fly.add_argument("--record", metavar="DIR", help=RECORD_HELP)
     fly.add_argument("--view", metavar="[HOST:]PORT", help=VIEW_HELP)
-    fly.add_argument("--multiranger", action="store_true",
-                     help="dry runs: the simulated drone carries a Multi-ranger deck (its five "
-                          "ranges are logged, and kept by --record: the centre window's label "
-                          "for `dataset depth --from-recording`)")
+    fly.add_argument("--multiranger", action="store_true", help=MULTIRANGER_HELP)
+    fly.add_argument("--ignore-multiranger", action="store_true", help=IGNORE_MULTIRANGER_HELP)
     fly.set_defaults(func=cmd_fly)
 
     follow = sub.add_parser(
@@ -1337,6 +1357,8 @@ def build_parser() -> argparse.ArgumentParser:
     follow.add_argument("--fov", type=_number(40.0, 150.0), default=90.0,
                         help="real camera: horizontal field of view, degrees (90)")
     _camera_latency_option(follow, CAMERA_LATENCY_HELP)
+    follow.add_argument("--multiranger", action="store_true", help=MULTIRANGER_HELP)
+    follow.add_argument("--ignore-multiranger", action="store_true", help=IGNORE_MULTIRANGER_HELP)
     follow.add_argument("--width", type=_positive_int, default=256,
                         help="real camera: frame width in pixels the detector sees (256)")
     follow.add_argument("--from", dest="start", metavar="PLACE",
@@ -1573,6 +1595,9 @@ def build_parser() -> argparse.ArgumentParser:
                          help="only with feed-forward (half the time)")
     efollow.add_argument("--jobs", type=_positive_int, default=2, help="processes (2)")
     _camera_latency_option(efollow, SIMULATED_LATENCY_HELP)
+    efollow.add_argument("--multiranger", action="store_true",
+                         help="every simulated drone carries a Multi-ranger deck, whose "
+                              "ranges bound the obstacle distances")
     efollow.add_argument("--out", metavar="DIR", help="write walks.jsonl here")
     efollow.add_argument("--json", action="store_true", help="last line: one JSON object")
     efollow.set_defaults(func=cmd_eval_follow)
@@ -1614,6 +1639,9 @@ def build_parser() -> argparse.ArgumentParser:
                            help="fly just these missions of the --n (1-based, as `eval "
                                 "compare` numbers them): to fly a failed one again")
     _camera_latency_option(emissions, SIMULATED_LATENCY_HELP)
+    emissions.add_argument("--multiranger", action="store_true",
+                           help="every simulated drone carries a Multi-ranger deck, whose "
+                                "ranges bound the obstacle distances")
     emissions.add_argument("--jobs", type=_positive_int, default=2,
                            help="missions flown at once, one process each (default 2)")
     emissions.add_argument("--out", metavar="DIR",

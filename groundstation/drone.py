@@ -242,6 +242,11 @@ class Drone:
         log.info("connected to %s in %.3f s", uri, self.connect_time_s)
 
     @property
+    def has_multiranger(self) -> bool:
+        """The connected drone reports a Multi-ranger deck (its ranges are then logged)."""
+        return self.params.get("deck.bcMultiranger") == "1"
+
+    @property
     def connected(self) -> bool:
         return (self.cf is not None and self.cf.link is not None and self._lost is not None
                 and not self._lost.is_set())
@@ -298,7 +303,7 @@ class Drone:
               lambda t, ts, d: tm.status_channel.publish(Status(
                   t, d["pm.vbat"], d["pm.state"], d["pm.batteryLevel"], d["supervisor.info"],
                   d["range.zrange"] / 1000.0, ts)))
-        if self.params.get("deck.bcMultiranger") == "1":
+        if self.has_multiranger:
             def rng(v):
                 return None if v >= 4000 or v == 0 else v / 1000.0
             names = ("front", "back", "left", "right", "up")

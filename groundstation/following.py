@@ -105,10 +105,12 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
                         safety: SafetyConfig = SafetyConfig(), connect_timeout: float = 5.0,
                         explain_crash: Callable[[], str] | None = None,
                         on_airborne: Callable[[], None] | None = None,
-                        recorder=None) -> FollowReport:
+                        recorder=None, ranges: bool = True,
+                        hfov_deg: float = 90.0) -> FollowReport:
     """Take off at ``start`` (x, y, heading°), follow the person ``people`` tracks for
     ``duration`` seconds, land. Raises PersonLostError (after landing) when the person stays
-    out of sight for the follower's ``land_after_s``."""
+    out of sight for the follower's ``land_after_s``. ``ranges``, ``hfov_deg``: as
+    ``mission.airborne``'s (a Multi-ranger deck's ranges bound the obstacle distances)."""
     wall0 = time.monotonic()
     tracks: Latest[PersonTrack | None] = Latest("people")
     # The obstacle network reads each frame after the people pipeline has: on 2 cores the two
@@ -200,6 +202,7 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
         drone, uri, camera, model, m, start, f"({start[0]:.1f}, {start[1]:.1f})", guarded,
         landed, progress=progress, safety=safety, connect_timeout=connect_timeout,
         explain_crash=explain_crash, on_airborne=on_airborne,
-        obstacle_frames=tracked, recorder=recorder, tracks=tracks,
+        obstacle_frames=tracked, recorder=recorder, tracks=tracks, ranges=ranges,
+        hfov_deg=hfov_deg,
         extra_tasks=[("people", lambda: run_person_perception(camera.frames, people, tracks,
                                                               tracked))])

@@ -117,9 +117,10 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
                  safety: SafetyConfig = SafetyConfig(), connect_timeout: float = 5.0,
                  limit_s: float | None = None, explain_crash: Callable[[], str] | None = None,
                  on_airborne: Callable[[], None] | None = None,
-                 recorder=None) -> FlightReport:
+                 recorder=None, ranges: bool = True, hfov_deg: float = 90.0) -> FlightReport:
     """Connect, check, take off, fly ``route`` and land at its end. Returns the report of a
-    flight that landed at the goal; raises a GroundstationError (after landing) otherwise."""
+    flight that landed at the goal; raises a GroundstationError (after landing) otherwise.
+    ``ranges``, ``hfov_deg``: as :func:`airborne`'s."""
     wall0 = time.monotonic()
     goal = route.legs[-1].end
     start = route.legs[0].start
@@ -156,7 +157,8 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
                           f"{start.id} ({start.xy[0]:.1f}, {start.xy[1]:.1f})", body, landed,
                           progress=progress, safety=safety, connect_timeout=connect_timeout,
                           explain_crash=explain_crash, on_airborne=on_airborne,
-                          goal=(goal.id, goal.xy), recorder=recorder)
+                          goal=(goal.id, goal.xy), recorder=recorder, ranges=ranges,
+                          hfov_deg=hfov_deg)
 
 
 @contextlib.contextmanager
@@ -177,7 +179,8 @@ async def airborne(drone: Drone, uri: str, camera: FrameSource, model: ObstacleM
                    on_airborne: Callable[[], None] | None = None,
                    goal: tuple[str, tuple[float, float]] | None = None,
                    extra_tasks=(), obstacle_frames: Latest | None = None,
-                   recorder=None, tracks: Latest | None = None):
+                   recorder=None, tracks: Latest | None = None, ranges: bool = True,
+                   hfov_deg: float = 90.0):
     """The frame of every flight: connect, pre-flight checks (estimator reset at ``start`` =
     (x, y, heading°)), camera and obstacle perception, arm, take off to the map's cruise
     height; then ``await body(distances, tasks, supervisor, t_takeoff)``, land, and
@@ -186,7 +189,9 @@ async def airborne(drone: Drone, uri: str, camera: FrameSource, model: ObstacleM
     ``extra_tasks``: coroutine factories started with perception (their death ends the
     flight like perception's). ``obstacle_frames``: where the obstacle network takes its
     frames (default the camera's). ``recorder``: a FlightRecorder for the flight's streams
-    (with ``tracks``, the people's), from the camera's start to the end."""
+    (with ``tracks``, the people's), from the camera's start to the end. ``ranges``: where
+    the drone reports a Multi-ranger deck, its ranges bound a learned model's windows
+    (``perception.fusion.WithRanges``; ``hfov_deg``: the camera's field of view)."""
     loop = asyncio.get_running_loop()
     sup = Supervisor(safety, m)
     tasks: list[asyncio.Task] = []
@@ -197,6 +202,11 @@ async def airborne(drone: Drone, uri: str, camera: FrameSource, model: ObstacleM
             status = await drone.preflight(start=start)
             progress(f"pre-flight ok: battery {status.vbat:.2f} V, Flow deck, estimator reset at "
                      f"{where} facing {start[2]:.0f}°; flying in {drone.mode} mode")
+            if ranges and drone.has_multiranger and not model.exact:
+                from .perception.fusion import WithRanges
+                model = WithRanges(model, drone.telemetry.ranges_channel, hfov_deg)
+                progress("Multi-ranger deck: its front, left and right ranges bound the "
+                         "obstacle distances")
             await camera.start()
             distances: Latest[WindowDistances] = Latest("distances")
             tasks.append(asyncio.create_task(

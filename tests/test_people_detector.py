@@ -131,7 +131,7 @@ def test_hard_frames_are_close_up_to_a_wall_or_a_box_face(tmp_path):
                    for b in world.obstacles):
                 at_box += 1  # in front of a box face, near its middle or off its edge
             else:  # a wall (or whatever else) 0.1-1.2 m along the camera's axis
-                assert 0.09 <= world.ranges(*pose)["front"] <= 1.21
+                assert 0.09 <= world.along(*pose) <= 1.21
                 walls += 1
         assert walls >= 12 and at_box >= 20, (walls, at_box)
     finally:

@@ -68,10 +68,11 @@ def test_walls_enclose_exactly_the_free_space():
             assert not m.is_free(*outside), (a, b)
     # The corner where the side corridor to room235 leaves the main one is open.
     w = MapWorld(m, seed=0, people=[])
-    r = w.ranges(14.0, 0.0, 1.0, 90.0)  # at the junction, looking north up the side corridor
-    assert r["front"] > 5.0
-    assert r["right"] == pytest.approx(26.0 + 1.0 - 14.0, abs=0.01)  # east to the stairs' end wall
-    assert r["left"] == pytest.approx(14.0 + 1.25, abs=0.01)  # west to the dock room's wall
+    # at the junction, looking north up the side corridor
+    assert w.along(14.0, 0.0, 1.0, 90.0) > 5.0
+    assert w.along(14.0, 0.0, 1.0, 0.0) == pytest.approx(26.0 + 1.0 - 14.0, abs=0.01)  # east to the stairs' end wall
+    assert w.along(14.0, 0.0, 1.0, 180.0) == pytest.approx(14.0 + 1.25, abs=0.01)  # west to the dock room's wall
+    r = w.ranges(14.0, 0.0, 1.0, 90.0)
     assert r["back"] == pytest.approx(1.0, abs=0.01)  # the main corridor's south wall
     assert r["up"] == pytest.approx(m.ceiling - 1.0, abs=0.01)
     # Offices have doors on the corridor (3 cm out of the wall); junctions do not.
@@ -84,10 +85,30 @@ def test_walls_enclose_exactly_the_free_space():
 def test_ranges_are_exact_distances_to_the_geometry():
     w = MapWorld(corridor(), seed=0)
     r = w.ranges(3.0, 0.25, 1.0, 0.0)
-    assert r["left"] == pytest.approx(0.75, abs=1e-3)
+    assert r["left"] == pytest.approx(0.75, abs=1e-3)  # square to a wall: the cone's nearest
     assert r["right"] == pytest.approx(1.25, abs=1e-3)
-    assert r["front"] == pytest.approx(8.0, abs=1e-3)
-    assert r["back"] == pytest.approx(4.0, abs=1e-3)
+    assert w.along(3.0, 0.25, 1.0, 0.0) == pytest.approx(8.0, abs=1e-3)
+    assert w.along(3.0, 0.25, 1.0, 180.0) == pytest.approx(4.0, abs=1e-3)
+    # Along the corridor each cone's edge meets the nearer side wall first (the 2D caster).
+    edge = math.radians(13.5)
+    assert r["front"] == pytest.approx(ray_to_scene(3.0, 0.25, edge, []), abs=1e-3)
+    assert r["back"] == pytest.approx(ray_to_scene(3.0, 0.25, math.pi - edge, []), abs=1e-3)
+
+
+def test_a_multiranger_sensor_sees_a_corner_in_its_cone_off_the_axis():
+    """A VL53L1x sees across 27°: a box corner 9° off the front sensor's axis is read,
+    where one ray along the axis would pass it (seed 0 mission 42 slid into one)."""
+    box = ((4.0, -1.0), (4.6, -0.3))
+    w = MapWorld(corridor([{"min": list(box[0]), "max": list(box[1])}]), seed=0)
+
+    def cone(heading):
+        return min(ray_to_scene(3.0, 0.0, math.radians(heading + a), [box])
+                   for a in np.linspace(-13.5, 13.5, 5))
+    for heading, sees_the_box in ((10.0, False), (-8.0, True)):  # the corner at -16.7°
+        front = w.ranges(3.0, 0.0, 1.0, heading)["front"]
+        assert w.along(3.0, 0.0, 1.0, heading) > 5.0  # the axis passes the box
+        assert front == pytest.approx(cone(heading), abs=1e-3)
+        assert (front < 1.2) == sees_the_box, front
 
 
 @pytest.mark.parametrize("pose", [(2.0, 0.0, 0.0), (4.5, 0.4, -10.0), (5.0, -0.5, 25.0),

@@ -3,14 +3,16 @@ truth beside what the controller was given and did. A developer's aid, not part 
 application (it patches the controller and the simulated Crazyflie to look inside).
 
     MUJOCO_GL=egl python docs/experiments/trace_mission.py SEED MISSION [--no-walkers]
-        [--set looming=1 --set closing.forget_s=2 …] [--last 8]
+        [--set looming=1 --set closing.forget_s=2 …] [--multiranger] [--last 8]
 
 MISSION is 1-based, as `eval missions --only` counts; the missions are the shipped maps'
 (lab, ring, office), as `eval missions` makes them. `--set` takes what `eval missions --set`
 does (FlightConfig's fields, closing.FIELD for ClosingConfig's).
 Columns: t, true and estimated position (and yaw), NSIDORA's three readings, the exact
 window distances, what the closing memory holds ahead, the zone, the chosen side, the
-command, people flagged, the avoidance offset, the cross-track error, time cornered, leg.
+command, people flagged, the avoidance offset, the cross-track error, time cornered, leg;
+with --multiranger (the deck fitted, its ranges bounding the readings) also its front, left
+and right ranges.
 """
 import argparse
 
@@ -28,6 +30,7 @@ def main() -> None:
     p.add_argument("--no-walkers", action="store_true")
     p.add_argument("--set", action="append", default=[], type=cli._config_setting,
                    metavar="FIELD=VALUE")
+    p.add_argument("--multiranger", action="store_true")
     p.add_argument("--last", type=float, default=8.0, help="seconds before the end to print")
     a = p.parse_args()
     config = cli.with_settings(FlightConfig(), a.set)
@@ -48,10 +51,14 @@ def main() -> None:
             b, cl = box["sim"].body, self.closing
             tl, tc, tr = box["world"].window_distances(b.x, b.y, b.z, b.yaw)
             ahead = cl.ahead - cl.flown if cl else float("inf")
+            tof = ""
+            if a.multiranger:
+                r = box["world"].ranges(b.x, b.y, b.z, b.yaw)
+                tof = f"tof F{r['front']:4.2f} L{r['left']:4.2f} R{r['right']:4.2f} "
             rows.append((now, f"{now:6.2f} true ({b.x:6.2f},{b.y:6.2f}) est ({pose.x:6.2f},"
                          f"{pose.y:6.2f},{pose.yaw:6.1f}) read L{d.left:4.2f} C{d.centre:4.2f} "
                          f"R{d.right:4.2f} truth L{tl:4.2f} C{tc:4.2f} R{tr:4.2f} "
-                         f"ahead {ahead:5.2f} "
+                         f"{tof}ahead {ahead:5.2f} "
                          f"{cmd.decision.zone:8s} side {self.arbiter.side:+.0f} vx {cmd.vx:+.2f} "
                          f"vy {cmd.vy:+.2f} yr {cmd.yaw_rate:+5.1f} ppl {int(any(d.people))} "
                          f"off {self.offset:+.2f} cross {cmd.progress.cross:+.2f} "
@@ -61,7 +68,7 @@ def main() -> None:
     C.SimCrazyflie.__init__, F.FlightController.step = spy_init, spy_step
     missions = M.make_missions(["maps/lab.yaml", "maps/ring.yaml", "maps/office.yaml"],
                                max(a.mission, 100), a.seed, walkers=not a.no_walkers)
-    M._init_worker("models/nsidora.pt", "people", config)
+    M._init_worker("models/nsidora.pt", "people", config, {"multiranger": a.multiranger})
     outcome = M.fly(missions[a.mission - 1])
     end = rows[-1][0] if rows else 0.0
     for t, line in rows:

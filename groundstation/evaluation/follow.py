@@ -41,10 +41,10 @@ class WalkOutcome:
 _SETUP: dict = {}
 
 
-def _init(detector: str, heading: str | None, perception: str,
-          camera_latency: float = 0.0) -> None:
-    _SETUP.update(detector=detector, heading=heading, perception=perception,
-                  camera_latency=camera_latency)
+def _init(detector: str, heading: str | None, perception: str, kit: dict | None = None) -> None:
+    """``kit``: the simulated drone's, as dry_run_follow's keywords (camera_latency,
+    multiranger)."""
+    _SETUP.update(detector=detector, heading=heading, perception=perception, kit=dict(kit or {}))
 
 
 def follow_one(walk: Walk) -> WalkOutcome:
@@ -56,7 +56,7 @@ def follow_one(walk: Walk) -> WalkOutcome:
     r = dry_run_follow(load_map(walk.map), seed=walk.seed, detector=s["detector"],
                        heading_model=s["heading"], model=model,
                        feed_forward=walk.feed_forward, progress=lambda line: None,
-                       camera_latency=s.get("camera_latency", 0.0))
+                       **s.get("kit", {}))
     stop_if_interrupted(r.error)
     return WalkOutcome(Path(walk.map).stem, walk.seed, walk.feed_forward, r.in_view,
                        r.distance_error_m, r.collisions, r.walk_m,
@@ -65,7 +65,8 @@ def follow_one(walk: Walk) -> WalkOutcome:
 
 def evaluate(maps: list[str], n: int, seed: int, detector: str, heading: str | None,
              perception: str, jobs: int = 2, ablation: bool = True, progress=print,
-             out: str | None = None, camera_latency: float = 0.0) -> dict:
+             out: str | None = None, camera_latency: float = 0.0,
+             multiranger: bool = False) -> dict:
     walks = [Walk(m, seed + k, ff) for m in maps for k in range(n)
              for ff in ((True, False) if ablation and heading else (heading is not None,))]
     wall0 = time.monotonic()
@@ -78,9 +79,11 @@ def evaluate(maps: list[str], n: int, seed: int, detector: str, heading: str | N
                  f"{100 * o.in_view:.0f} %, distance error {o.distance_error_m:.2f} m, "
                  f"collisions {o.collisions}" + (f" ({o.error})" if o.error else ""))
 
-    fly_all(follow_one, walks, jobs, _init, (detector, heading, perception, camera_latency), done)
+    kit = {"camera_latency": camera_latency, "multiranger": multiranger}
+    fly_all(follow_one, walks, jobs, _init, (detector, heading, perception, kit), done)
     result = {"walks": len(outcomes), "wall_s": time.monotonic() - wall0, "detector": detector,
-              "heading": heading, "perception": perception, "camera_latency_s": camera_latency}
+              "heading": heading, "perception": perception, "camera_latency_s": camera_latency,
+              "multiranger": multiranger}
     for ff in (True, False):
         arm = [o for o in outcomes if o.feed_forward == ff]
         if not arm:

@@ -99,15 +99,17 @@ def make_missions(maps: list[str], n: int, seed: int, min_route_m: float = 3.0,
 # ---------------------------------------------------------------------- flying one
 _MODEL = None
 _CONFIG = None  # the FlightConfig every mission flies with (`fly`'s options: --no-closing …)
-_CAMERA_LATENCY = 0.0  # s the simulated receiver hands frames over late (--camera-latency)
+# The simulated drone's kit, as dry_run's keywords: camera_latency (s the receiver hands frames
+# over late, --camera-latency), multiranger (the deck fitted, --multiranger).
+_KIT: dict = {}
 
 
 def _init_worker(perception: str, detector: str = "people", config=None,
-                 camera_latency: float = 0.0) -> None:
-    global _MODEL, _CONFIG, _CAMERA_LATENCY
+                 kit: dict | None = None) -> None:
+    global _MODEL, _CONFIG, _KIT
     os.environ.setdefault("MUJOCO_GL", "egl")
     _MODEL, _CONFIG = _load_model(perception, detector), config
-    _CAMERA_LATENCY = camera_latency
+    _KIT = dict(kit or {})
 
 
 def _load_model(perception: str, detector: str = "people"):
@@ -143,7 +145,7 @@ def fly(mission: Mission, model=None, record: str | None = None) -> Outcome:
                 people=[(tuple(map(tuple, p)), s) for p, s in mission.people] +
                 [(q.path, q.speed) for q in m.people if mission.map_people],
                 progress=rec.tee(log.append) if rec else log.append, limit_s=mission.limit_s,
-                config=_CONFIG or FlightConfig(), recorder=rec, camera_latency=_CAMERA_LATENCY)
+                config=_CONFIG or FlightConfig(), recorder=rec, **_KIT)
     if rec is not None:
         from ..errors import InterruptedFlight
         rec.finish("landed" if r.error is None else "interrupted"
@@ -168,16 +170,17 @@ def fly(mission: Mission, model=None, record: str | None = None) -> Outcome:
 
 def run(missions: list[Mission], perception: str, jobs: int = 1, on_done=None,
         detector: str = "people", config=None, record: str | None = None,
-        camera_latency: float = 0.0) -> list[Outcome]:
+        kit: dict | None = None) -> list[Outcome]:
     """Fly every mission (``jobs`` processes); ``on_done(outcome)`` as each ends;
-    ``record``: a folder to keep each mission's flight in (``FlightRecorder``)."""
+    ``record``: a folder to keep each mission's flight in (``FlightRecorder``); ``kit``: the
+    simulated drone's (``camera_latency``, ``multiranger``: dry_run's keywords)."""
     outcomes: list[Outcome] = []
 
     def done(o: Outcome):
         outcomes.append(o)
         on_done and on_done(o)
     fly_all(functools.partial(fly, record=record) if record else fly, missions, jobs,
-            _init_worker, (perception, detector, config, camera_latency), done)
+            _init_worker, (perception, detector, config, kit), done)
     return outcomes
 
 
@@ -263,10 +266,12 @@ def plot(o: Outcome, path: Path, scale: float = 25.0) -> None:
 def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
              out: Path | None = None, progress=print, detector: str = "people",
              config=None, walkers: bool = True, only: list[int] | None = None,
-             record: str | None = None, camera_latency: float = 0.0, **route_limits) -> dict:
+             record: str | None = None, camera_latency: float = 0.0,
+             multiranger: bool = False, **route_limits) -> dict:
     """``only``: fly just these of the ``n`` missions (1-based numbers, as `eval compare`
     reports them): the same missions as in the whole run, each seeded by its own number.
-    ``camera_latency``: s the simulated receiver hands frames over late (stamped)."""
+    ``camera_latency``: s the simulated receiver hands frames over late (stamped);
+    ``multiranger``: every drone carries that deck, whose ranges bound the windows."""
     missions = make_missions(maps, n, seed, walkers=walkers, **route_limits)
     if only:
         missions = [missions[k - 1] for k in sorted(set(only))]
@@ -288,9 +293,10 @@ def evaluate(maps: list[str], n: int, seed: int, perception: str, jobs: int = 1,
                  f"boxes, {len(o.mission.people)} walkers): {what}; {o.flight_s:.0f} s, "
                  f"{o.miss_m:.2f} m off, clearance {o.clearance_m:.2f} m, {o.wall_s:.0f} s wall")
     outcomes = run(missions, perception, jobs, report, detector, config,
-                   str(record) if record else None, camera_latency)
+                   str(record) if record else None,
+                   {"camera_latency": camera_latency, "multiranger": multiranger})
     result = summary(outcomes, time.monotonic() - t0)
-    result["camera_latency_s"] = camera_latency
+    result.update(camera_latency_s=camera_latency, multiranger=multiranger)
     if out is not None:
         (Path(out) / "summary.json").write_text(json.dumps(result, indent=1))
     return result

@@ -1,4 +1,4 @@
-"""People in the obstacle distances.
+"""People, and a Multi-ranger deck's ranges, in the obstacle distances.
 
 NSIDORA reads distances from the look of a scene, and its training frames hold few people
 within a metre of the camera; a person who stops or steps aside in front of the drone is what
@@ -7,12 +7,18 @@ ahead read as 1.1 m). The person detector finds people well at that range, and
 a person's size in the picture gives their distance (a pinhole camera; a standing adult).
 :class:`WithPeople` runs both on each frame and takes, in every window a person's box
 overlaps, the nearer of the two distances.
+
+A Multi-ranger deck measures what the picture cannot: a face too close to show its edges, and
+what stands beside the drone, out of the camera's view. :class:`WithRanges` bounds each
+window by the deck's front, left and right time-of-flight ranges (:func:`bounded_by_ranges`).
 """
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
-from ..types import WindowDistances
+from ..channels import Latest
+from ..types import Ranges, WindowDistances
 from . import ObstacleModel
 from .heading import box_bearing
 from .nsidora import WINDOWS
@@ -91,3 +97,47 @@ def with_people(model: ObstacleModel | None, detector: str, hfov_deg: float = 90
         return model
     from .people import make_detector
     return WithPeople(model, make_detector(detector), hfov_deg)
+
+
+def bounded_by_ranges(d: tuple[float, float, float], r: Ranges, hfov_deg: float = 90.0
+                      ) -> tuple[float, float, float]:
+    """``d`` (left, centre, right) with each window no farther than the Multi-ranger says.
+
+    The front sensor looks along the camera's axis, inside the centre window, so the window's
+    nearest surface is no farther than its range. The side sensors look square to the left
+    and right, out of the picture; a wall at ``s`` beside the drone is, along the side
+    window's outermost ray (``hfov_deg``/2 off the axis), s / sin(hfov/2) away, and that is
+    the most the window may read. For something beside the drone that does not reach into
+    the picture (a box being passed, a person at the drone's side) the bound is a stand-in,
+    on the safe side: that side reads near, and the drone does not slide into it."""
+    left, centre, right = d
+    edge = math.sin(math.radians(hfov_deg) / 2)
+    if r.front is not None:
+        centre = min(centre, r.front)
+    if r.left is not None:
+        left = min(left, r.left / edge)
+    if r.right is not None:
+        right = min(right, r.right / edge)
+    return left, centre, right
+
+
+class WithRanges(ObstacleModel):
+    """An obstacle model bounded by a Multi-ranger deck's newest ranges (``ranges``: the
+    drone's telemetry channel), when they are no older than ``max_age_s`` before the frame
+    (the log streams them at 20 Hz; a frame stamped at capture may be older than the newest
+    range, never the reverse by much)."""
+
+    def __init__(self, model: ObstacleModel, ranges: Latest[Ranges], hfov_deg: float = 90.0,
+                 max_age_s: float = 0.25):
+        self.model, self.ranges = model, ranges
+        self.hfov_deg, self.max_age_s = hfov_deg, max_age_s
+        self.name, self.threaded, self.exact = f"{model.name}+multiranger", model.threaded, model.exact
+        self.backend = getattr(model, "backend", "python")
+
+    def __call__(self, frame) -> WindowDistances:
+        d = self.model(frame)
+        r = self.ranges.value  # an attribute read: safe from the inference thread
+        if r is None or r.t < d.t - self.max_age_s:
+            return d
+        left, centre, right = bounded_by_ranges(d.as_tuple(), r, self.hfov_deg)
+        return replace(d, left=left, centre=centre, right=right)

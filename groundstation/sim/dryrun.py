@@ -54,11 +54,13 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
             safety: SafetyConfig = SafetyConfig(), mode: str = "onboard",
             faults: list[Fault] = (), realtime: bool = False,
             limit_s: float | None = None, recorder=None,
-            multiranger: bool = False, camera_latency: float = 0.0) -> DryRunResult:
+            multiranger: bool = False, ranges: bool = True,
+            camera_latency: float = 0.0) -> DryRunResult:
     """Fly ``route`` in the simulator. Flight failures are returned in ``error`` (the drone is
     down by then), not raised, so callers can look at what happened. ``recorder``: a
     FlightRecorder (``fly --record``); ``multiranger``: the drone carries that deck (its ranges
-    are logged, and recorded); ``camera_latency``: seconds the simulated receiver hands each
+    are logged, recorded and, unless not ``ranges``, bound the obstacle distances);
+    ``camera_latency``: seconds the simulated receiver hands each
     frame over late (stamped with when it was taken, as ``fly --camera-latency`` does)."""
     import time
     wall0 = time.monotonic()
@@ -99,7 +101,7 @@ def dry_run(m: CorridorMap, route: Route, *, seed: int = 0, model: ObstacleModel
                                 config=config, zones=zones, safety=safety, limit_s=limit_s,
                                 explain_crash=lambda: f"simulator: {sim.crash_reason}"
                                 if sim.crash_reason else "", on_airborne=injector.start,
-                                recorder=recorder)
+                                recorder=recorder, ranges=ranges, hfov_deg=camera.hfov_deg)
         finally:
             truth.cancel()
             injector.stop()
@@ -175,12 +177,13 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
                    artefacts: Artefacts = Artefacts(), extra_people: bool = True,
                    realtime: bool = False, start_after: float = 4.0,
                    mode: str = "onboard", recorder=None,
-                   camera_latency: float = 0.0) -> FollowRunResult:
+                   camera_latency: float = 0.0, multiranger: bool = False,
+                   ranges: bool = True) -> FollowRunResult:
     """Follow a simulated person walking ``walk`` ((path, start) from :func:`follow_walk`,
     generated from ``seed`` if None) with the real follow flight. ``detector``: what
     ``perception.people.make_detector`` takes, or "oracle" (the exact boxes);
     ``heading_model``: a checkpoint path or None (no heading: no feed-forward);
-    ``camera_latency`` as :func:`dry_run`'s."""
+    ``camera_latency``, ``multiranger``, ``ranges`` as :func:`dry_run`'s."""
     import time
 
     import numpy as np
@@ -200,7 +203,7 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
     person.travelled = person.offset = 0.0  # from the walk's start, not a random point
     world.drone_starts_at(start[0], start[1])
     sim = SimCrazyflie(seed, start=(start[0], start[1], 0.0, start[2]), world=world,
-                       name=f"follow-{seed}")
+                       name=f"follow-{seed}", multiranger=multiranger)
     uri = register(sim, f"follow-{seed}")
     cam = SimCamera(world, sim, fps=fps, artefacts=artefacts, seed=seed,
                     people_truth=detector == "oracle", latency=camera_latency)
@@ -238,7 +241,8 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
                 duration=duration, config=FollowConfig(distance=distance,
                                                        feed_forward=feed_forward),
                 progress=progress, explain_crash=lambda: f"simulator: {sim.crash_reason}"
-                if sim.crash_reason else "", recorder=recorder)
+                if sim.crash_reason else "", recorder=recorder, ranges=ranges,
+                hfov_deg=world.camera.hfov_deg)
         finally:
             truth.cancel()
 

@@ -34,6 +34,7 @@ BODY_BAND_M = 0.03  # m above and below the drone's centre the labels look (its 
 AIRBORNE_Z = 0.3  # m: above this the drone counts as flying (for people held until take-off)
 PEOPLE_UPDATE_S = 0.02  # people move in 20 ms steps (a 1.1 m/s walker moves 2 cm)
 NO_HIT = math.inf
+RANGER_RAYS = np.radians(np.linspace(-13.5, 13.5, 5))  # across a Multi-ranger sensor's cone
 # How people make way for a drone ahead of them (m, m/s): within YIELD_* they step up to
 # STEP_ASIDE off their path at SIDESTEP_SPEED; within WAIT_* they stop walking.
 YIELD_AHEAD, YIELD_ASIDE, STEP_ASIDE, SIDESTEP_SPEED = 3.0, 0.9, 0.55, 0.5
@@ -452,12 +453,25 @@ class MapWorld:
         return dist
 
     def ranges(self, x: float, y: float, z: float, yaw_deg: float) -> dict[str, float]:
-        """The Multi-ranger's five distances (front, back, left, right, up), metres."""
+        """The Multi-ranger's five distances (front, back, left, right, up), metres. Each
+        horizontal sensor (a VL53L1x, 27° field of view) reads the nearest surface across its
+        cone: ``RANGER_RAYS`` rays over ±13.5° at the drone's height. One ray along the axis
+        missed a box corner the real sensor sees (seed 0 mission 42 slid into one while its
+        beam read 4 m past it)."""
         yaw = math.radians(yaw_deg)
+        axes = yaw + np.array([0, math.pi, math.pi / 2, -math.pi / 2])
         with self._lock:
             self._place_drone(x, y, z, yaw)
-            d = self._cast(x, y, z, yaw + np.array([0, math.pi, math.pi / 2, -math.pi / 2]), up=True)
-        return dict(zip(("front", "back", "left", "right", "up"), map(float, d)))
+            d = self._cast(x, y, z, (axes[:, None] + RANGER_RAYS[None, :]).ravel(), up=True)
+        horizontal = d[:-1].reshape(len(axes), len(RANGER_RAYS)).min(axis=1)
+        return dict(zip(("front", "back", "left", "right", "up"),
+                        map(float, [*horizontal, d[-1]])))
+
+    def along(self, x: float, y: float, z: float, yaw_deg: float) -> float:
+        """Metres to the nearest surface along one horizontal ray at heading ``yaw_deg``."""
+        with self._lock:
+            self._place_drone(x, y, z, math.radians(yaw_deg))
+            return float(self._cast(x, y, z, np.array([math.radians(yaw_deg)]))[0])
 
     def clearance(self, x: float, y: float, z: float, rays: int = 36) -> float:
         """Distance from the drone's centre to the nearest wall, door, obstacle or person,

@@ -154,7 +154,7 @@ def close_up_pose(m, world, rng) -> tuple[float, float, float, float] | None:
         return facing_box_pose(m, world, rng)
     x, y, z, yaw = free_pose(m, world, rng)
     yaw = float(rng.uniform(-180.0, 180.0))
-    ahead = world.ranges(x, y, z, yaw)["front"]  # along the camera's axis, as it moves
+    ahead = world.along(x, y, z, yaw)  # along the camera's axis, as it moves
     if not math.isfinite(ahead) or ahead <= CLOSE_UP_M[0]:
         return None
     step = ahead - float(rng.uniform(CLOSE_UP_M[0], min(CLOSE_UP_M[1], ahead)))
