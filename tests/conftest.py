@@ -16,6 +16,37 @@ _names = itertools.count()
 ROOT = Path(__file__).resolve().parent.parent
 
 
+class DryRunStopped(Exception):
+    """Raised by :func:`dry_run_keywords`'s stand-in dry runs, once they have been called."""
+
+
+# The `fly --dry-run` and `follow --dry-run` command lines (oracle perception: no network loads).
+DRY_RUN_COMMANDS = (["fly", "--to", "room235", "--dry-run", "--perception", "oracle"],
+                    ["follow", "--dry-run", "--perception", "oracle", "--detector", "oracle"])
+
+
+@pytest.fixture
+def dry_run_keywords(monkeypatch):
+    """dry_run_keywords(argv) -> the keywords ``groundstation argv`` called ``dry_run`` or
+    ``dry_run_follow`` with (neither flies): what a command line hands the simulator."""
+    import groundstation.sim.dryrun as dryrun
+    from groundstation import cli
+    seen = {}
+
+    def stand_in(*a, **kw):
+        seen.update(kw)
+        raise DryRunStopped
+    monkeypatch.setattr(dryrun, "dry_run", stand_in)
+    monkeypatch.setattr(dryrun, "dry_run_follow", stand_in)
+
+    def run(argv):
+        seen.clear()
+        with pytest.raises(DryRunStopped):
+            cli.main(argv)
+        return dict(seen)
+    return run
+
+
 @pytest.fixture
 def lockstep():
     """lockstep(flight, **sim_options) -> (result, sim): run ``await flight(uri, sim)`` on

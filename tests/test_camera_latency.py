@@ -18,7 +18,7 @@ from groundstation.sim.camera import Artefacts, SimCamera
 from groundstation.sim.world import MapWorld
 from groundstation.types import Pose
 
-from conftest import served_lab
+from conftest import DRY_RUN_COMMANDS, served_lab
 
 
 def _texture(w=256, h=160, seed=0):
@@ -170,24 +170,10 @@ def test_camera_latency_of_a_served_drone_through_its_video_stream(capsys):
     assert rc == 0 and 105 <= r["latency_ms"] <= 160, out
 
 
-def test_fly_and_follow_take_the_latency_to_their_cameras(monkeypatch, capsys):
-    import groundstation.sim.dryrun as dryrun
-    seen = {}
-
-    class Stop(Exception):
-        pass
-
-    def fake(*a, **kw):
-        seen.update(kw)
-        raise Stop
-    monkeypatch.setattr(dryrun, "dry_run", fake)
-    monkeypatch.setattr(dryrun, "dry_run_follow", fake)
-    for argv in (["fly", "--to", "room235", "--dry-run", "--perception", "oracle"],
-                 ["follow", "--dry-run", "--perception", "oracle", "--detector", "oracle"]):
-        seen.clear()
-        with pytest.raises(Stop):
-            cli.main(argv + ["--camera-latency", "85"])
-        assert seen["camera_latency"] == pytest.approx(0.085)
+def test_fly_and_follow_take_the_latency_to_their_cameras(dry_run_keywords, capsys):
+    for argv in DRY_RUN_COMMANDS:
+        assert dry_run_keywords(argv + ["--camera-latency", "85"])["camera_latency"] == \
+            pytest.approx(0.085)
     with pytest.raises(SystemExit) as refused:
         cli.main(["fly", "--to", "room235", "--dry-run", "--camera-latency", "400"])
     assert refused.value.code == 2 and "--camera-latency" in capsys.readouterr().err

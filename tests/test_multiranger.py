@@ -13,6 +13,7 @@ from groundstation.sim.camera import Artefacts
 from groundstation.sim.dryrun import dry_run
 from groundstation.sim.world import DRONE_RADIUS
 from groundstation.types import Frame, Ranges, WindowDistances
+from conftest import DRY_RUN_COMMANDS
 from test_fly import STRAIGHT_WITH_BOX, Blind, box_clearance
 
 
@@ -89,25 +90,11 @@ def test_ignored_the_deck_is_only_logged():
     assert result.crashed and not any(line.startswith("Multi-ranger deck") for line in lines)
 
 
-def test_multiranger_is_for_dry_runs_and_reaches_them(monkeypatch, capsys):
-    import groundstation.sim.dryrun as dryrun
-    seen = {}
-
-    class Stop(Exception):
-        pass
-
-    def fake(*a, **kw):
-        seen.update(kw)
-        raise Stop
-    monkeypatch.setattr(dryrun, "dry_run", fake)
-    monkeypatch.setattr(dryrun, "dry_run_follow", fake)
-    for argv in (["fly", "--to", "room235", "--dry-run", "--perception", "oracle"],
-                 ["follow", "--dry-run", "--perception", "oracle", "--detector", "oracle"]):
+def test_multiranger_is_for_dry_runs_and_reaches_them(dry_run_keywords, capsys):
+    for argv in DRY_RUN_COMMANDS:
         for more, deck, used in (([], False, True), (["--multiranger"], True, True),
                                  (["--multiranger", "--ignore-multiranger"], True, False)):
-            seen.clear()
-            with pytest.raises(Stop):
-                cli.main(argv + more)
+            seen = dry_run_keywords(argv + more)
             assert (seen["multiranger"], seen["ranges"]) == (deck, used)
     for argv in (["fly", "--to", "room235"], ["follow"]):
         assert cli.main(argv + ["--uri", "radio://0/80/2M/E7E7E7E7E7", "--multiranger"]) == 2
