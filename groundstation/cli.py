@@ -1125,6 +1125,13 @@ def _camera_latency_option(parser, help: str) -> None:
                         metavar="MS", help=help)
 
 
+def _drone_or_dry_run(parser, dry_run_help: str, drone: str = "the real drone") -> None:
+    """The required choice of a command that flies: ``--uri URI`` or ``--dry-run``."""
+    which = parser.add_mutually_exclusive_group(required=True)
+    which.add_argument("--uri", help=f"{drone}, e.g. radio://0/80/2M/E7E7E7E7E7")
+    which.add_argument("--dry-run", action="store_true", help=dry_run_help)
+
+
 def _check_multiranger(args) -> None:
     if args.multiranger and not args.dry_run:
         raise UsageError("--multiranger is for dry runs (it fits the simulated drone with the "
@@ -1266,10 +1273,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="where the drone stands (default: the map's first place)")
     fly.add_argument("--map", default=DEFAULT_MAP, metavar="FILE",
                      help=f"corridor map (default {DEFAULT_MAP})")
-    target = fly.add_mutually_exclusive_group(required=True)
-    target.add_argument("--uri", help="the real drone, e.g. radio://0/80/2M/E7E7E7E7E7")
-    target.add_argument("--dry-run", action="store_true",
-                        help="fly a simulated Crazyflie (through cflib, on simulated time)")
+    _drone_or_dry_run(fly, "fly a simulated Crazyflie (through cflib, on simulated time)")
     fly.add_argument("--camera", default="0", metavar="SRC",
                      help="real flights: video device index, file or URL (default 0)")
     fly.add_argument("--perception", default="nsidora", metavar="MODEL",
@@ -1330,10 +1334,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Exit codes as `fly`; 5 also when the person was lost (after landing).")
     follow.add_argument("--map", default=DEFAULT_MAP, metavar="FILE",
                         help=f"corridor map (default {DEFAULT_MAP})")
-    ftarget = follow.add_mutually_exclusive_group(required=True)
-    ftarget.add_argument("--uri", help="the real drone, e.g. radio://0/80/2M/E7E7E7E7E7")
-    ftarget.add_argument("--dry-run", action="store_true",
-                         help="a simulated Crazyflie and walker (through cflib, simulated time)")
+    _drone_or_dry_run(follow, "a simulated Crazyflie and walker (through cflib, simulated time)")
     follow.add_argument("--distance", type=_number(0.8, 5.0), default=2.0,
                         help="metres kept to the person (2.0)")
     follow.add_argument("--seed", type=int, default=0, help="dry runs: world and walk (0)")
@@ -1719,10 +1720,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "picture's turning is lined up with the gyro's. Prints the value to give "
                     "fly and follow as --camera-latency. Needs a lit, textured view a metre "
                     "or more away. Exit 6 if the picture does not follow the turns.")
-    where = clat.add_mutually_exclusive_group(required=True)
-    where.add_argument("--uri", help="the drone, e.g. radio://0/80/2M/E7E7E7E7E7")
-    where.add_argument("--dry-run", action="store_true",
-                       help="rehearse on the simulator, its receiver --simulate ms late")
+    _drone_or_dry_run(clat, "rehearse on the simulator, its receiver --simulate ms late",
+                      "the drone")
     clat.add_argument("--camera", default="0", metavar="SRC",
                       help="video device index or URL (default 0)")
     clat.add_argument("--by-hand", action="store_true",
