@@ -345,7 +345,7 @@ def test_follower_looks_round_the_corner_a_person_walked_round():
     for k in range(6):  # seen walking east at 1 m/s, from 2 m to 4.5 m past the drone at x = 0
         f.step(_pose(t=k * 0.5), _track(k * 0.5, 2.0 + 0.5 * k, 0.05), None, k * 0.5)
     ahead = f.predicted(3.0)
-    assert ahead[1] > 1.2 and 4 <= ahead[0] <= 6  # round the corner, in the north corridor
+    assert ahead[1] > 1.0 and 4 <= ahead[0] <= 6  # round the corner: past the east corridor
     cmd = f.step(_pose(x=1.0, t=4.5), None, None, 4.5)
     assert cmd.state == TRAILING and cmd.yaw_rate > 0  # flying on, the camera turned left
     last = f.trail[-1]  # where they were last seen
@@ -365,6 +365,53 @@ def test_follower_looks_round_the_corner_a_person_walked_round():
     last = straight.trail[-1]
     assert x - last[0] == pytest.approx(2.0 * straight.walking_speed(), abs=0.25)
     assert abs(y - last[1]) < 0.3
+
+
+def test_a_person_read_at_a_wall_is_walked_on_from_the_floor_beside_it():
+    """A range a few tenths long puts the person nearer the corridor's end wall than the free
+    test's margin, as they turn the corner there (office walk 2): their predicted walk still
+    goes round it, from the nearest open floor, instead of staying at the wall."""
+    def free(x, y):  # the L corridor of _l_corridor, 0.25 m in from its walls
+        return (-0.35 <= y <= 0.35 and -1 <= x <= 5.35) or (4.65 <= x <= 5.35 and -0.35 <= y <= 10)
+
+    f = PersonFollower(free=free)
+    f._pos, f._last_vel, f._last_bearing = (0.0, 5.5, 0.0), (1.0, 0.0), -0.1
+    walk = f._walk_on(3.0)
+    assert free(*walk[0]) and math.dist(walk[0], (5.5, 0.0)) <= 0.2 + 1e-9
+    assert walk[-1][1] > 2.0 and 4.65 <= walk[-1][0] <= 5.35  # round the corner, north
+    f._pos = (0.0, 3.0, 0.0)  # a sighting on open floor is walked on from where it is
+    assert f._walk_on(1.0)[0] == (3.0, 0.0)
+
+
+def test_a_box_cut_at_the_top_gives_its_width_not_its_bottom_edge_as_the_range():
+    """A person whose head is out of the picture is too near (at cruise height) for their
+    feet to be in it: the box's bottom edge is not their feet, and the width says the range
+    (unseen6262 walk 305: read 1.9 m at 0.6 m, crept into)."""
+    f = PersonFollower()
+    for k in range(4):
+        f.step(_pose(t=0.1 * k), _track(0.1 * k, 2.0, 0.0), None, 0.1 * k)
+    near = PersonTrack(0.4, 1, (60, 0, 166, 146), True, None, 0.0, None, feet_angle=0.48,
+                       width_range_m=0.6)
+    f.step(_pose(t=0.4), near, None, 0.4)
+    assert f.range == pytest.approx(0.6)
+    fresh = PersonFollower()  # the head in the picture: the bottom edge is where they stand
+    fresh.step(_pose(), PersonTrack(0.0, 1, (100, 40, 140, 146), True, None, 0.0, None,
+                                    feet_angle=0.48), None, 0.0)
+    assert fresh.range == pytest.approx(1.0 / math.tan(0.48))
+
+
+def test_a_sighting_read_at_a_wall_goes_on_the_trail_from_the_floor_beside_it():
+    """A range that puts the person a little nearer a wall than the free test allows still
+    ends the trail, at the open floor beside it (ring walk 101: left off, the trail's end
+    stayed 1.9 m beyond a person who had turned back, and the drone flew on into them); one
+    that puts them deep inside a wall does not."""
+    f = PersonFollower(free=lambda x, y: abs(y) <= 0.35 and -1 <= x <= 20)
+    f.trail = [(3.0, 0.0)]
+    f._to_trail(3.6, 0.45)
+    assert len(f.trail) == 2 and math.dist(f.trail[-1], (3.6, 0.45)) <= 0.1 + 1e-9
+    assert f.free(*f.trail[-1])
+    f._to_trail(4.2, 1.5)  # 1.15 m into the wall
+    assert len(f.trail) == 2
 
 
 def _l_corridor(x, y):
@@ -538,10 +585,11 @@ def test_the_follower_tests_points_in_arrays_as_the_map_does_one_by_one():
 def _walk_point_by_point(f, most_m):
     """``PersonFollower._walk_on`` as it was written before its points went in arrays: the
     open run each way stepped out 0.3 m at a time with the scalar ``free``."""
-    from groundstation.control.follow import PATH_STEP_M
+    from groundstation.control.follow import PATH_STEP_M, TURNS_DEG
     _, x, y = f._pos
     heading = math.atan2(f._last_vel[1], f._last_vel[0])
     side = -1.0 if f._last_bearing > 0 else 1.0
+    x, y = f._onto_floor(x, y)  # a start within the free test's margin of a wall
     path = [(x, y)]
 
     def run(a, most=3.0):
@@ -553,8 +601,8 @@ def _walk_point_by_point(f, most_m):
     for _ in range(int(most_m / PATH_STEP_M)):
         turn = 0
         if run(heading, 1.5) < 1.5:
-            runs = {t: run(heading + math.radians(t * side)) for t in (0, 30, -30, 60, -60, 90, -90)}
-            turn = max(runs, key=runs.get)
+            runs = {t: run(heading + math.radians(t * side)) for t in TURNS_DEG}
+            turn = next((t for t in TURNS_DEG if runs[t] >= 1.5), max(runs, key=runs.get))
             if runs[turn] < 0.3:
                 break
         heading += math.radians(turn * side)

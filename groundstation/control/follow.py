@@ -58,6 +58,8 @@ from .route import wrap
 
 FOLLOWING, SEARCHING, TRAILING = "following", "searching", "trailing"
 PATH_STEP_M = 0.2  # spacing of the predicted walk of a lost person
+OPEN_ON_M = 1.5  # open floor ahead that a predicted walk goes on along
+TURNS_DEG = (0,) + tuple(s * t for t in range(10, 91, 10) for s in (1, -1))  # smaller first
 
 
 @dataclass(frozen=True)
@@ -150,10 +152,14 @@ class PersonFollower:
         self._seen_t = tr.t
         self._last_bearing = tr.bearing
         rng = tr.range_m
-        if tr.feet_angle is not None and tr.feet_angle > 0.05:
+        if tr.feet_angle is not None and tr.feet_angle > 0.05 and tr.width_range_m is None:
             # Where the feet meet the floor (the camera's height known) says the range better
             # than the box's height: a detector's box is often the right place at the wrong
-            # scale, its bottom edge rarely wrong.
+            # scale, its bottom edge rarely wrong. Not for a box the picture cuts at the
+            # top: at cruise height a person whose head is out of the picture is too near
+            # for their feet to be in it, so its bottom edge is not where they stand
+            # (unseen6262 walk 305: a person turned back at the drone, 0.6 m off, read at
+            # 1.9 m from it, and the drone crept on into them).
             ground = pose.z / math.tan(tr.feet_angle)
             if 0.5 < ground < 10.0:
                 rng = ground
@@ -204,7 +210,14 @@ class PersonFollower:
 
     def _to_trail(self, x: float, y: float) -> None:
         if self.free is not None and not self.free(x, y):
-            return  # a range that puts them inside a wall: not a place to fly to
+            # A range that puts them nearer a wall than the free test allows: the open floor
+            # beside it (ring walk 101: a person who turned back at the drone, read 0.25 m
+            # inside the margin, was left off the trail, whose end still lay 1.9 m beyond
+            # them; the drone flew on to it at 1.3 m/s, into them). Inside a wall: not a
+            # place to fly to.
+            x, y = self._onto_floor(x, y)
+            if not self.free(x, y):
+                return
         # A person walking back the way they came shortens the trail: points they have
         # come back past go.
         while len(self.trail) >= 2 and math.dist(self.trail[-2], (x, y)) < \
@@ -243,8 +256,9 @@ class PersonFollower:
 
     def _walk_on(self, most_m: float) -> list[tuple[float, float]]:
         """The walk from the last sighting, ``PATH_STEP_M`` a point, ``most_m`` long at most:
-        straight on while the next metre and a half is open floor, else the turn with the
-        longest open run ahead (the way the corridor goes on); a dead end ends it."""
+        straight on while the next metre and a half is open floor, else the smallest turn
+        that opens as much ahead, else the turn with the longest open run (the way the
+        corridor goes on); a dead end ends it. From the open floor nearest the sighting."""
         _, x, y = self._pos
         vx, vy = self._last_vel
         if math.hypot(vx, vy) >= self.cfg.moving_min:
@@ -257,6 +271,7 @@ class PersonFollower:
         if self.free is None:  # no map: straight on
             return [(x + k * PATH_STEP_M * math.cos(heading),
                      y + k * PATH_STEP_M * math.sin(heading)) for k in range(steps + 1)]
+        x, y = self._onto_floor(x, y)
         side = -1.0 if self._last_bearing > 0 else 1.0  # map-frame turn toward that side
         path = [(x, y)]
 
@@ -268,19 +283,39 @@ class PersonFollower:
             first_shut = np.where(free[:, :-1].all(axis=1), len(ds) - 1, np.argmin(free, axis=1))
             return ds[first_shut] - 0.3
 
-        turns = (0, 30, -30, 60, -60, 90, -90)
+        turns = TURNS_DEG
         for _ in range(steps):
             turn = 0
-            if open_runs([heading], 1.5)[0] < 1.5:
+            if open_runs([heading], OPEN_ON_M)[0] < OPEN_ON_M:
                 runs_m = open_runs([heading + math.radians(t * side) for t in turns])
                 runs = dict(zip(turns, runs_m.tolist()))
-                turn = max(runs, key=runs.get)  # the first of the longest: smaller turns win
+                # The smallest turn that opens the way on, else the longest run (the first
+                # of them: smaller turns win). Not the longest run first, in 30° turns: where
+                # a narrow corridor slants on from a wide one, none of them lay along it, and
+                # the walk turned back into the wide one (ring walk 101).
+                turn = next((t for t in turns if runs[t] >= OPEN_ON_M), None)
+                if turn is None:
+                    turn = max(runs, key=runs.get)
                 if runs[turn] < 0.3:
                     break
             heading += math.radians(turn * side)
             x, y = x + PATH_STEP_M * math.cos(heading), y + PATH_STEP_M * math.sin(heading)
             path.append((x, y))
         return path
+
+    def _onto_floor(self, x: float, y: float) -> tuple[float, float]:
+        """The nearest open floor point (the free test's margin from the walls) within 0.5 m,
+        or (x, y) itself. A sighting's range is often a few tenths off, and a person read
+        nearer a wall than the free test allows walked on nowhere from there (office walk 2:
+        0.12 m from a corridor's side, where the person turned along it; the prediction
+        stayed put, and the drone flew at the wall looking the wrong way)."""
+        if self.free(x, y):
+            return x, y
+        r = np.repeat(np.arange(0.1, 0.51, 0.1), 16)
+        a = np.tile(np.linspace(0.0, 2 * math.pi, 16, endpoint=False), 5)
+        xs, ys = x + r * np.cos(a), y + r * np.sin(a)
+        ok = np.flatnonzero(self.frees(xs, ys))
+        return (float(xs[ok[0]]), float(ys[ok[0]])) if len(ok) else (x, y)
 
     def walking_speed(self) -> float:
         return min(self.cfg.walk_max, math.hypot(*self._vel))

@@ -1,0 +1,82 @@
+"""Re-fly one walk of `eval follow` and print, every 0.1 s of the walk, where the followed
+person was and whether the camera saw them (the simulator's truth), with the other people
+within 2 m; then each control step of the follower from --from seconds on, and the flight's
+progress lines. A developer's aid, not part of the application (it wraps the simulated
+world's and the follower's methods to look inside).
+
+    MUJOCO_GL=egl python docs/experiments/trace_follow.py MAP SEED [--from S]
+
+MAP and SEED as `eval follow` names a walk (`--maps MAP --seed SEED --n 1`, with the
+heading feed-forward). Columns of the truth: row, range (m), bearing (deg, left of the
+camera's axis), seen / hidden (the line of sight is blocked) / outside (the picture), the
+drone's x y, the person's x y, and (index, range, bearing, seen) of the others near.
+Columns of a step: time, state, pose, the three obstacle readings, the follower's range,
+the other people in the track (range, bearing right of the axis, head angle), command.
+"""
+import argparse
+import math
+
+from groundstation.control import follow as CF
+from groundstation.maps import load_map
+from groundstation.perception.nsidora import NSIDORA
+from groundstation.sim import dryrun
+from groundstation.sim import world as W
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("map")
+    p.add_argument("seed", type=int)
+    p.add_argument("--from", dest="from_s", type=float, default=None,
+                   help="print the follower's steps from this time on (s)")
+    a = p.parse_args()
+    truth, steps = [], []
+
+    views = W.MapWorld.person_views
+
+    def person_views(self, x, y, z, yaw, *args, **kw):
+        vs = views(self, x, y, z, yaw, *args, **kw)
+        states = self.people_states()
+
+        def seen(j):
+            v = [v for v in vs if v.index == j]
+            return "seen" if v and v[0].visible else ("hidden" if v else "outside")
+
+        def bearing(qx, qy):
+            return round((math.degrees(math.atan2(qy - y, qx - x)) - yaw + 180) % 360 - 180)
+
+        px, py, _ = states[0]
+        near = [(j, round(math.dist((x, y), (qx, qy)), 2), bearing(qx, qy), seen(j))
+                for j, (qx, qy, _) in enumerate(states[1:], 1) if math.dist((x, y), (qx, qy)) < 2]
+        truth.append((round(math.dist((x, y), (px, py)), 2), bearing(px, py), seen(0),
+                      round(x, 2), round(y, 2), round(px, 2), round(py, 2), near))
+        return vs
+
+    step = CF.PersonFollower.step
+
+    def follower_step(self, pose, track, distances, now):
+        c = step(self, pose, track, distances, now)
+        if a.from_s is not None and now >= a.from_s:
+            others = [(round(r, 2), round(math.degrees(b)), head and round(head, 2))
+                      for r, b, head in getattr(track, "others", ())]
+            steps.append((round(now, 2), c.state, round(pose.x, 2), round(pose.y, 2),
+                          round(pose.yaw), distances and [round(v, 2) for v in distances.as_tuple()],
+                          self.range and round(self.range, 2), others,
+                          round(c.vx, 2), round(c.vy, 2), round(c.yaw_rate)))
+        return c
+
+    W.MapWorld.person_views = person_views
+    CF.PersonFollower.step = follower_step
+    lines = []
+    r = dryrun.dry_run_follow(load_map(a.map), seed=a.seed, heading_model="models/heading.pt",
+                              model=NSIDORA("models/nsidora.pt"), progress=lines.append)
+    for i, row in enumerate(truth):
+        print(i, *row)
+    for row in steps:
+        print("step", *row)
+    print("\n".join(lines))
+    print(f"in view {r.in_view:.3f}, collisions {r.collisions} {r.crash_reason}")
+
+
+if __name__ == "__main__":
+    main()
