@@ -598,14 +598,19 @@ def _walk_point_by_point(f, most_m):
             d += 0.3
         return d - 0.3
 
+    known = 0.0
     for _ in range(int(most_m / PATH_STEP_M)):
         turn = 0
-        if run(heading, 1.5) < 1.5:
+        if known < 1.5:
+            known = run(heading)
+        if known < 1.5:
             runs = {t: run(heading + math.radians(t * side)) for t in TURNS_DEG}
             turn = next((t for t in TURNS_DEG if runs[t] >= 1.5), max(runs, key=runs.get))
             if runs[turn] < 0.3:
                 break
+            known = runs[turn]
         heading += math.radians(turn * side)
         x, y = x + PATH_STEP_M * math.cos(heading), y + PATH_STEP_M * math.sin(heading)
+        known -= PATH_STEP_M
         path.append((x, y))
     return path

@@ -284,9 +284,12 @@ class PersonFollower:
             return ds[first_shut] - 0.3
 
         turns = TURNS_DEG
+        known = 0.0  # metres of open floor known ahead along the heading (one look, 3 m)
         for _ in range(steps):
             turn = 0
-            if open_runs([heading], OPEN_ON_M)[0] < OPEN_ON_M:
+            if known < OPEN_ON_M:
+                known = float(open_runs([heading])[0])
+            if known < OPEN_ON_M:
                 runs_m = open_runs([heading + math.radians(t * side) for t in turns])
                 runs = dict(zip(turns, runs_m.tolist()))
                 # The smallest turn that opens the way on, else the longest run (the first
@@ -298,8 +301,10 @@ class PersonFollower:
                     turn = max(runs, key=runs.get)
                 if runs[turn] < 0.3:
                     break
+                known = runs[turn]
             heading += math.radians(turn * side)
             x, y = x + PATH_STEP_M * math.cos(heading), y + PATH_STEP_M * math.sin(heading)
+            known -= PATH_STEP_M
             path.append((x, y))
         return path
 
