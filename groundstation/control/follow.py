@@ -283,20 +283,19 @@ class PersonFollower:
             first_shut = np.where(free[:, :-1].all(axis=1), len(ds) - 1, np.argmin(free, axis=1))
             return ds[first_shut] - 0.3
 
-        turns = TURNS_DEG
         known = 0.0  # metres of open floor known ahead along the heading (one look, 3 m)
         for _ in range(steps):
             turn = 0
             if known < OPEN_ON_M:
                 known = float(open_runs([heading])[0])
             if known < OPEN_ON_M:
-                runs_m = open_runs([heading + math.radians(t * side) for t in turns])
-                runs = dict(zip(turns, runs_m.tolist()))
+                runs_m = open_runs([heading + math.radians(t * side) for t in TURNS_DEG])
+                runs = dict(zip(TURNS_DEG, runs_m.tolist()))
                 # The smallest turn that opens the way on, else the longest run (the first
                 # of them: smaller turns win). Not the longest run first, in 30° turns: where
                 # a narrow corridor slants on from a wide one, none of them lay along it, and
                 # the walk turned back into the wide one (ring walk 101).
-                turn = next((t for t in turns if runs[t] >= OPEN_ON_M), None)
+                turn = next((t for t in TURNS_DEG if runs[t] >= OPEN_ON_M), None)
                 if turn is None:
                     turn = max(runs, key=runs.get)
                 if runs[turn] < 0.3:
@@ -312,7 +311,7 @@ class PersonFollower:
         """The nearest open floor point (the free test's margin from the walls) within 0.5 m,
         or (x, y) itself. A sighting's range is often a few tenths off, and a person read
         nearer a wall than the free test allows walked on nowhere from there (office walk 2:
-        0.12 m from a corridor's side, where the person turned along it; the prediction
+        0.12 m from the far wall of the corridor the person had turned into; the prediction
         stayed put, and the drone flew at the wall looking the wrong way)."""
         if self.free(x, y):
             return x, y
