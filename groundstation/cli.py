@@ -230,6 +230,8 @@ MULTIRANGER_HELP = ("dry runs: the simulated drone carries a Multi-ranger deck: 
                     "left and right ranges bound the obstacle distances (as on a real drone "
                     "that reports one), and --record keeps all five (the centre window's "
                     "label for `dataset depth --from-recording`)")
+SIMULATED_MULTIRANGER_HELP = ("every simulated drone carries a Multi-ranger deck, whose "
+                              "ranges bound the obstacle distances")
 IGNORE_MULTIRANGER_HELP = ("fly on the camera alone where the drone has a Multi-ranger deck "
                            "(its ranges are still logged and recorded): to rehearse or "
                            "compare the camera's obstacle distances")
@@ -1597,8 +1599,7 @@ def build_parser() -> argparse.ArgumentParser:
     efollow.add_argument("--jobs", type=_positive_int, default=2, help="processes (2)")
     _camera_latency_option(efollow, SIMULATED_LATENCY_HELP)
     efollow.add_argument("--multiranger", action="store_true",
-                         help="every simulated drone carries a Multi-ranger deck, whose "
-                              "ranges bound the obstacle distances")
+                         help=SIMULATED_MULTIRANGER_HELP)
     efollow.add_argument("--out", metavar="DIR", help="write walks.jsonl here")
     efollow.add_argument("--json", action="store_true", help="last line: one JSON object")
     efollow.set_defaults(func=cmd_eval_follow)
@@ -1641,8 +1642,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 "compare` numbers them): to fly a failed one again")
     _camera_latency_option(emissions, SIMULATED_LATENCY_HELP)
     emissions.add_argument("--multiranger", action="store_true",
-                           help="every simulated drone carries a Multi-ranger deck, whose "
-                                "ranges bound the obstacle distances")
+                           help=SIMULATED_MULTIRANGER_HELP)
     emissions.add_argument("--jobs", type=_positive_int, default=2,
                            help="missions flown at once, one process each (default 2)")
     emissions.add_argument("--out", metavar="DIR",

@@ -589,7 +589,7 @@ def _walk_point_by_point(f, most_m):
     _, x, y = f._pos
     heading = math.atan2(f._last_vel[1], f._last_vel[0])
     side = -1.0 if f._last_bearing > 0 else 1.0
-    x, y = f._onto_floor(x, y)  # a start within the free test's margin of a wall
+    x, y = f._onto_floor(x, y) or (x, y)  # a start within the free test's margin of a wall
     path = [(x, y)]
 
     def run(a, most=3.0):

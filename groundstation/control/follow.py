@@ -215,9 +215,10 @@ class PersonFollower:
             # inside the margin, was left off the trail, whose end still lay 1.9 m beyond
             # them; the drone flew on to it at 1.3 m/s, into them). Inside a wall: not a
             # place to fly to.
-            x, y = self._onto_floor(x, y)
-            if not self.free(x, y):
+            floor = self._onto_floor(x, y)
+            if floor is None:
                 return
+            x, y = floor
         # A person walking back the way they came shortens the trail: points they have
         # come back past go.
         while len(self.trail) >= 2 and math.dist(self.trail[-2], (x, y)) < \
@@ -271,7 +272,7 @@ class PersonFollower:
         if self.free is None:  # no map: straight on
             return [(x + k * PATH_STEP_M * math.cos(heading),
                      y + k * PATH_STEP_M * math.sin(heading)) for k in range(steps + 1)]
-        x, y = self._onto_floor(x, y)
+        x, y = self._onto_floor(x, y) or (x, y)
         side = -1.0 if self._last_bearing > 0 else 1.0  # map-frame turn toward that side
         path = [(x, y)]
 
@@ -307,9 +308,9 @@ class PersonFollower:
             path.append((x, y))
         return path
 
-    def _onto_floor(self, x: float, y: float) -> tuple[float, float]:
-        """The nearest open floor point (the free test's margin from the walls) within 0.5 m,
-        or (x, y) itself. A sighting's range is often a few tenths off, and a person read
+    def _onto_floor(self, x: float, y: float) -> tuple[float, float] | None:
+        """The nearest open floor point (the free test's margin from the walls) within 0.5 m:
+        (x, y) itself where it is open, None where none is. A sighting's range is often a few tenths off, and a person read
         nearer a wall than the free test allows walked on nowhere from there (office walk 2:
         0.12 m from the far wall of the corridor the person had turned into; the prediction
         stayed put, and the drone flew at the wall looking the wrong way)."""
@@ -319,7 +320,7 @@ class PersonFollower:
         a = np.tile(np.linspace(0.0, 2 * math.pi, 16, endpoint=False), 5)
         xs, ys = x + r * np.cos(a), y + r * np.sin(a)
         ok = np.flatnonzero(self.frees(xs, ys))
-        return (float(xs[ok[0]]), float(ys[ok[0]])) if len(ok) else (x, y)
+        return (float(xs[ok[0]]), float(ys[ok[0]])) if len(ok) else None
 
     def walking_speed(self) -> float:
         return min(self.cfg.walk_max, math.hypot(*self._vel))
