@@ -238,6 +238,10 @@ IGNORE_MULTIRANGER_HELP = ("fly on the camera alone where the drone has a Multi-
 NO_RELOCALISE_HELP = ("fly on the Flow deck's position estimate as it is (by default it is "
                       "corrected across each corridor from where the side windows see its "
                       "walls; docs/flight.md)")
+FOLLOW_RELOCALISE_HELP = ("with a Multi-ranger deck, correct the Flow deck's position estimate "
+                          "on the corridor walls its side ranges read, as fly does (off by "
+                          "default: in the simulated walks it fixed a collision the drift "
+                          "caused and lost three walks elsewhere; docs/results-heading.md)")
 
 
 def cmd_scan(args) -> int:
@@ -585,7 +589,8 @@ def _follow_real(args, m, model, heading, rec, say) -> int:
         Drone(), args.uri, camera, model, people, m, (start[0], start[1], args.facing),
         duration=args.duration, config=FollowConfig(distance=args.distance,
                                                     feed_forward=heading is not None),
-        progress=say, recorder=rec, ranges=not args.ignore_multiranger, hfov_deg=args.fov))
+        progress=say, recorder=rec, ranges=not args.ignore_multiranger, hfov_deg=args.fov,
+        relocalise=args.relocalise))
     result = {"in_view": report.in_view, "distance_error_m": report.distance_error_m,
               "collisions": None, "flight_s": report.flight_s, "estimated": True}
     if args.json:
@@ -621,7 +626,7 @@ def _follow_dry_run(args, m, model, heading, rec, say) -> int:
                        artefacts=Artefacts.none() if args.clean_camera else Artefacts(),
                        realtime=args.realtime, extra_people=not args.alone,
                        camera_latency=args.camera_latency, multiranger=args.multiranger,
-                       ranges=not args.ignore_multiranger)
+                       ranges=not args.ignore_multiranger, relocalise=args.relocalise)
     result = {"in_view": r.in_view, "distance_error_m": r.distance_error_m,
               "collisions": r.collisions, "walk_m": r.walk_m, "sim_time_s": round(r.sim_time_s, 2),
               "wall_s": round(r.wall_s, 2), "seed": args.seed, "map": m.name,
@@ -809,12 +814,14 @@ def cmd_eval_follow(args) -> int:
     print(f"{args.n} walks per map on {', '.join(m.split('/')[-1] for m in args.maps)} (seed "
           f"{args.seed}), detector {args.detector}, heading {heading or 'none'}"
           + (", Multi-ranger fitted" if args.multiranger else "")
+          + (", the estimate corrected on the walls" if args.relocalise and args.multiranger
+             else "")
           + (", with and without feed-forward" if heading and not args.no_ablation else ""),
           flush=True)
     r = evaluate(args.maps, args.n, args.seed, args.detector, heading, perception, args.jobs,
                  not args.no_ablation, progress=lambda line: print(line, flush=True),
                  out=args.out, camera_latency=args.camera_latency,
-                 multiranger=args.multiranger)
+                 multiranger=args.multiranger, relocalise=args.relocalise)
     for key, label in (("feed_forward", "with heading feed-forward"),
                        ("no_feed_forward", "without feed-forward")):
         if key in r:
@@ -1362,6 +1369,7 @@ def build_parser() -> argparse.ArgumentParser:
     _camera_latency_option(follow, CAMERA_LATENCY_HELP)
     follow.add_argument("--multiranger", action="store_true", help=MULTIRANGER_HELP)
     follow.add_argument("--ignore-multiranger", action="store_true", help=IGNORE_MULTIRANGER_HELP)
+    follow.add_argument("--relocalise", action="store_true", help=FOLLOW_RELOCALISE_HELP)
     follow.add_argument("--width", type=_positive_int, default=256,
                         help="real camera: frame width in pixels the detector sees (256)")
     follow.add_argument("--from", dest="start", metavar="PLACE",
@@ -1600,6 +1608,7 @@ def build_parser() -> argparse.ArgumentParser:
     _camera_latency_option(efollow, SIMULATED_LATENCY_HELP)
     efollow.add_argument("--multiranger", action="store_true",
                          help=SIMULATED_MULTIRANGER_HELP)
+    efollow.add_argument("--relocalise", action="store_true", help=FOLLOW_RELOCALISE_HELP)
     efollow.add_argument("--out", metavar="DIR", help="write walks.jsonl here")
     efollow.add_argument("--json", action="store_true", help="last line: one JSON object")
     efollow.set_defaults(func=cmd_eval_follow)

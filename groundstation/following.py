@@ -20,6 +20,7 @@ from typing import Callable
 from .camera import FrameSource
 from .channels import Latest
 from .control.follow import FOLLOWING, SEARCHING, TRAILING, FollowConfig, PersonFollower
+from .control.relocalise import Relocaliser, RelocaliseConfig, corridor_leg
 from .control.safety import CONTINUE, HOVER, Observed, SafetyConfig
 from .drone import Drone
 from .errors import GroundstationError
@@ -47,6 +48,7 @@ class FollowReport:
     # drone's send times these give frame → setpoint latencies (`bench pipeline`)
     caused: list[tuple[float, float]] = field(default_factory=list)
     send_times: list[float] = field(default_factory=list)
+    wall_fixes: int = 0  # readings of the side walls the position estimate was corrected by
 
     def latencies_s(self, arrivals: dict | None = None) -> list[float]:
         """Frame → the first setpoint sent after the command it caused: from the frame's
@@ -106,11 +108,16 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
                         explain_crash: Callable[[], str] | None = None,
                         on_airborne: Callable[[], None] | None = None,
                         recorder=None, ranges: bool = True,
-                        hfov_deg: float = 90.0) -> FollowReport:
+                        hfov_deg: float = 90.0, relocalise: bool = False) -> FollowReport:
     """Take off at ``start`` (x, y, heading°), follow the person ``people`` tracks for
     ``duration`` seconds, land. Raises PersonLostError (after landing) when the person stays
     out of sight for the follower's ``land_after_s``. ``ranges``, ``hfov_deg``: as
-    ``mission.airborne``'s (a Multi-ranger deck's ranges bound the obstacle distances)."""
+    ``mission.airborne``'s (a Multi-ranger deck's ranges bound the obstacle distances).
+    ``relocalise``: where a Multi-ranger deck's ranges are used, correct the Flow deck's
+    drifting estimate on the corridors' side walls, as the mission flight does
+    (``control/relocalise.py``): the follower keeps off the map's walls by that estimate.
+    Off by default: over the 136 walks it fixed a collision the drift caused and lost three
+    walks elsewhere (docs/results-heading.md, thirty-eighth session)."""
     wall0 = time.monotonic()
     tracks: Latest[PersonTrack | None] = Latest("people")
     # The obstacle network reads each frame after the people pipeline has: on 2 cores the two
@@ -124,6 +131,15 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
         follower = PersonFollower(config, free=lambda x, y: m.is_free(x, y, margin=0.25),
                                   clearance=m.clearance, clearances=m.clearances,
                                   frees=lambda xs, ys: m.clearances(xs, ys) >= 0.25)
+        # With the deck only: its side ranges bound the side windows, and the fixes pulled the
+        # estimate toward the truth; on NSIDORA's side windows alone, the person in them, they
+        # pushed it away (office walk 101: 0.18 → 0.13 m off on average with the deck,
+        # 0.18 → 0.20 m without).
+        reloc = Relocaliser(m, m.cruise_height, RelocaliseConfig(hfov_deg=hfov_deg)) \
+            if relocalise and ranges and drone.has_multiranger else None
+        if reloc is not None:
+            progress("the corridors' side walls the Multi-ranger deck reads correct the "
+                     "position estimate")
         tm = drone.telemetry
         period = 1.0 / CONTROL_HZ
         next_tick = next_line = loop.time()
@@ -135,10 +151,19 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
                 next_tick += period
             check_tasks(tasks)
             pose, status, d = tm.pose_channel.value, tm.status_channel.value, distances.value
+            if reloc is not None and pose is not None:
+                # The person stands in the middle of the picture, in both side windows: only
+                # walls nearer than them are read.
+                here = reloc.correct(pose)
+                reloc.update(pose, d, corridor_leg(m, here.x, here.y, math.radians(here.yaw)),
+                             follower.range if follower.range is not None else math.inf)
+                pose = reloc.correct(pose)
+                report.wall_fixes = reloc.side_fixes
             link = tm.link_channel.value
             verdict = sup.check(Observed(
                 now, drone.connected, drone.lost_reason, link.quality if link else None, pose,
-                status, camera.health(now), d, math.inf, math.inf, now - t_takeoff))
+                status, camera.health(now), d, math.inf, math.inf, now - t_takeoff,
+                reloc.spread(now, sup.cfg.estimate_jump_s) if reloc is not None else 0.0))
             track = tracks.value
             if track is not None and now - track.t > 1.0:
                 track = None
@@ -180,7 +205,9 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
         err = rep.distance_error_m
         progress(f"landed after {flight_s:.1f} s: the person was detected in "
                  f"{100 * rep.in_view:.0f} % of the control ticks, mean range error (as "
-                 f"estimated) " + (f"{err:.2f} m" if err is not None else "n/a"))
+                 f"estimated) " + (f"{err:.2f} m" if err is not None else "n/a")
+                 + (f"; position estimate corrected on {rep.wall_fixes} frames of the walls"
+                    if rep.wall_fixes else ""))
         return rep
 
     class _Lost(Exception):

@@ -434,6 +434,30 @@ def test_a_scale_error_learnt_after_a_turn_corrects_the_next_leg_too():
     assert p.y == pytest.approx(10.0, abs=0.1)
 
 
+def test_a_flight_without_a_route_fixes_on_the_corridor_it_faces_along():
+    """Following a person there is no route: the leg the side walls are read against is the
+    corridor the drone is in, the way it faces, and none where it faces across one."""
+    from groundstation.control.relocalise import corridor_leg
+    from groundstation.maps import parse_map
+    ell = parse_map({"name": "ell", "cruise_height": 1.0, "ceiling": 2.5,
+                     "places": [{"id": "a", "xy": [0.0, 0.0]}, {"id": "b", "xy": [20.0, 0.0]},
+                                {"id": "c", "xy": [20.0, 14.0]}],
+                     "corridors": [{"between": ["a", "b"], "width": 2.0},
+                                   {"between": ["b", "c"], "width": 2.0}]})
+
+    def ends(x, y, yaw_deg):
+        leg = corridor_leg(ell, x, y, math.radians(yaw_deg))
+        return leg and (leg.start.id, leg.end.id, leg.width)
+
+    assert ends(10.0, 0.4, 0.0) == ("a", "b", 2.0)
+    assert ends(10.0, 0.4, 170.0) == ("b", "a", 2.0)  # facing back: the leg runs back
+    assert ends(10.0, 0.4, 45.0) is None  # across the corridor: its walls are not beside
+    assert ends(20.3, 7.0, 95.0) == ("b", "c", 2.0)
+    assert ends(10.0, 1.5, 0.0) is None  # beyond its wall
+    # At the turn, in both: the one faced along.
+    assert ends(20.0, 0.0, 90.0) == ("b", "c", 2.0) and ends(20.0, 0.0, 0.0) == ("a", "b", 2.0)
+
+
 @pytest.mark.parametrize("what", ["box ahead", "person beside", "near the end wall",
                                   "turned away"])
 def test_the_side_walls_leave_the_estimate_alone_when_something_else_is_seen(what):
@@ -455,6 +479,19 @@ def test_the_side_walls_leave_the_estimate_alone_when_something_else_is_seen(wha
     assert not reloc.update(pose(x, 0.0, yaw, t=3.1), d, route.legs[0])
     assert reloc.side_fixes == 0 and reloc.offset.tolist() == [0.0, 0.0]
     assert reloc.update(pose(3.0, 0.0, t=4.0), seen(1.41, 3.0, 1.41, t=4.0), route.legs[0])
+
+
+def test_the_side_walls_are_read_only_nearer_than_a_person_in_the_picture():
+    """A follow flight has its person in the middle of the picture, in both side windows: a
+    wall is read only where it is nearer than they are, by ``clear_margin_m``."""
+    from groundstation.control.relocalise import Relocaliser
+    m = _hall()  # 2 m wide: down the middle the windows' edge rays meet the walls at 1.41 m
+    route = plan(m, "b", "a")
+    d = seen(1.41, 3.0, 1.41, t=1.0)
+    near, far = Relocaliser(m, 1.0), Relocaliser(m, 1.0)
+    assert not near.update(pose(3.0, 0.0, t=1.0), d, route.legs[0], clear_to_m=1.6)
+    assert far.update(pose(3.0, 0.0, t=1.0), d, route.legs[0], clear_to_m=2.0)
+    assert (near.side_fixes, far.side_fixes) == (0, 1)
 
 
 def _hall_with_side_corridor():

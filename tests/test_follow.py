@@ -462,6 +462,21 @@ def test_follower_closes_in_before_the_person_turns_a_corner_out_of_sight():
     assert corner.vx - plain.vx == pytest.approx(2.0 - FollowConfig().corner_distance, abs=0.1)
 
 
+def test_follower_lost_near_the_person_stops_short_of_what_it_reads_ahead():
+    """Seen last 0.7 m ahead, then lost: it goes on to where they were at a creep, and a
+    centre reading in the danger zone stops it. Seen, a reading beyond ``range - 0.6`` would
+    be the person themselves; lost, it is whatever it reads (office walk 4 with the deck:
+    the last range let the drone fly on into the person read at 0.25 m)."""
+    def run(centre):
+        f = PersonFollower()
+        f.step(_pose(), _track(0.0, 0.7, 0.0), WindowDistances(0.0, 2.0, 2.0, 2.0), 0.0)
+        return f.step(_pose(), None, WindowDistances(1.0, 2.0, centre, 2.0), 1.0)
+
+    clear, near = run(2.0), run(0.3)
+    assert clear.state == TRAILING and clear.vx > 0.2  # on to where they were
+    assert near.state == TRAILING and near.vx <= 0.0
+
+
 def test_follower_creeps_past_something_near_ahead_beside():
     """A side window reading in the danger zone (the inner corner of a turn being cut):
     no faster than the creep, and pushed away from it."""
@@ -488,13 +503,17 @@ def test_follow_dry_run_keeps_a_walker_in_view():
     from groundstation.sim.dryrun import dry_run_follow
     m = load_map(LAB)
     walk = ([(2.2, 0.0), (9.0, 0.0)], (0.0, 0.0, 0.0))
-    r = dry_run_follow(m, seed=0, walk=walk, detector="oracle", heading_model=None,
-                       progress=lambda line: None, extra_people=False, start_after=3.0)
-    assert r.error is None and r.collisions == 0
-    assert r.in_view > 0.9
-    # It followed: the drone ended near where the walk ended, not where it started.
-    t, x, y, px, py = r.trajectory[-1]
-    assert x > 4.0
+    for deck in (False, True):
+        r = dry_run_follow(m, seed=0, walk=walk, detector="oracle", heading_model=None,
+                           progress=lambda line: None, extra_people=False, start_after=3.0,
+                           multiranger=deck, relocalise=True)
+        assert r.error is None and r.collisions == 0
+        assert r.in_view > 0.9
+        # It followed: the drone ended near where the walk ended, not where it started.
+        t, x, y, px, py = r.trajectory[-1]
+        assert x > 4.0
+        # Asked to, with the deck, its side ranges correct the estimate on the walls.
+        assert (r.report.wall_fixes > 0) == deck
 
 
 def test_follow_cli_refuses_bad_input():
@@ -614,3 +633,65 @@ def _walk_point_by_point(f, most_m):
         known -= PATH_STEP_M
         path.append((x, y))
     return path
+
+
+def test_follow_relocalises_on_the_deck_only_when_asked(dry_run_keywords, monkeypatch, capsys):
+    """``--relocalise`` (off by default): with a Multi-ranger deck, ``follow`` and ``eval
+    follow`` correct the Flow deck's estimate on the walls, as ``fly`` does."""
+    import json
+
+    from groundstation import cli
+    from groundstation.sim import dryrun
+    argv = ["follow", "--dry-run", "--perception", "oracle", "--detector", "oracle"]
+    assert dry_run_keywords(argv)["relocalise"] is False
+    assert dry_run_keywords(argv + ["--multiranger", "--relocalise"])["relocalise"] is True
+    kits = []
+
+    def follow(*a, relocalise=False, **kw):
+        kits.append(relocalise)
+        return dryrun.FollowRunResult(None, None, 1.0, 0.1, 0, "", 10.0, [], 1.0, 1.0, {})
+    monkeypatch.setattr(dryrun, "dry_run_follow", follow)
+    assert cli.main(["eval", "follow", "--maps", "maps/lab.yaml", "--n", "1", "--jobs", "1",
+                     "--perception", "oracle", "--detector", "oracle", "--no-ablation",
+                     "--multiranger", "--relocalise", "--json"]) == 0
+    out = capsys.readouterr().out
+    assert "the estimate corrected on the walls" in out
+    assert json.loads(out.strip().splitlines()[-1])["relocalise"] is True and kits == [True]
+
+
+def _tee(x, y):
+    """A corridor east along y = 0 (1.2 m wide) and a narrow one south off it (x 4.6-5.4)."""
+    return (-0.6 <= y <= 0.6 and -1 <= x <= 10) or (4.6 <= x <= 5.4 and -6 <= y <= 0.6)
+
+
+def _sighting(drone, person, t):
+    """The track of a person at map point ``person`` seen from ``drone`` (facing east)."""
+    dx, dy = person[0] - drone[0], person[1] - drone[1]
+    return _track(t, math.hypot(dx, dy), -math.atan2(dy, dx))
+
+
+def test_a_person_read_beyond_a_wall_is_put_back_along_the_line_of_sight():
+    """Turning into a narrow corridor, the person is read 0.4 m too far: beyond its wall.
+    The floor nearest that reading is the wide corridor's; along the line of sight (the
+    bearing holds, the range is what is misread) it is the narrow one's, and their walk,
+    once they are lost, goes on down it."""
+    f = PersonFollower(FollowConfig(range_smoothing=1.0), free=_tee)  # readings as read
+    drone = (3.0, 0.3)
+    for k, person in enumerate([(5.7, 0.1), (5.75, -0.45), (5.8, -1.0)]):
+        f.step(_pose(*drone, t=0.5 * k), _sighting(drone, person, 0.5 * k), None, 0.5 * k)
+    x, y = f.predicted(2.0)
+    assert 4.6 <= x <= 5.4 and y < -1.5  # down the narrow corridor
+
+
+def test_a_lost_person_is_not_predicted_to_walk_back_past_the_drone():
+    """Read nearer and nearer while they walked on (a box growing at a corner), a person seems
+    to walk at the drone. Walking at it, they would still be in the picture: lost, their
+    walk keeps only the rest of that velocity (across the line of sight), and does not come
+    back at the drone."""
+    f = PersonFollower(FollowConfig(range_smoothing=1.0),
+                       free=lambda x, y: abs(y) <= 5 and -10 <= x <= 20)  # a hall
+    drone = (0.0, 0.0)
+    for k, person in enumerate([(2.2, 0.0), (2.0, 0.3), (1.8, 0.6)]):
+        f.step(_pose(*drone, t=0.5 * k), _sighting(drone, person, 0.5 * k), None, 0.5 * k)
+    x, y = f.predicted(2.0)
+    assert math.hypot(x, y) > math.hypot(1.8, 0.6) + 0.3 and y > 1.5  # on across, away

@@ -4,7 +4,7 @@ within 2 m; then each control step of the follower from --from seconds on, and t
 progress lines. A developer's aid, not part of the application (it wraps the simulated
 world's and the follower's methods to look inside).
 
-    MUJOCO_GL=egl python docs/experiments/trace_follow.py MAP SEED [--from S]
+    MUJOCO_GL=egl python docs/experiments/trace_follow.py MAP SEED [--from S] [--multiranger]
 
 MAP and SEED as `eval follow` names a walk (`--maps MAP --seed SEED --n 1`, with the
 heading feed-forward). Columns of the truth: row, range (m), bearing (deg, left of the
@@ -29,6 +29,7 @@ def main() -> None:
     p.add_argument("seed", type=int)
     p.add_argument("--from", dest="from_s", type=float, default=None,
                    help="print the follower's steps from this time on (s)")
+    p.add_argument("--multiranger", action="store_true", help="fit the simulated deck")
     a = p.parse_args()
     truth, steps = [], []
 
@@ -69,7 +70,8 @@ def main() -> None:
     CF.PersonFollower.step = follower_step
     lines = []
     r = dryrun.dry_run_follow(load_map(a.map), seed=a.seed, heading_model="models/heading.pt",
-                              model=NSIDORA("models/nsidora.pt"), progress=lines.append)
+                              model=NSIDORA("models/nsidora.pt"), progress=lines.append,
+                              multiranger=a.multiranger)
     for i, row in enumerate(truth):
         print(i, *row)
     for row in steps:

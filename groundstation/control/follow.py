@@ -25,13 +25,15 @@ How, and why:
   the map in ``corner_ahead_s``, and further away, the drone closes in to
   ``corner_distance`` before they turn it.
 - Yaw turns the camera onto the person (proportional to the box's bearing).
-- Obstacles: anything in a window nearer than the person is an obstacle; in the danger zone
-  forward motion stops and the drone slides away from the nearer side.
+- Obstacles: anything in a window nearer than the person seen now is an obstacle (with the
+  person lost, anything: they may be what it reads); in the danger zone forward motion
+  stops and the drone slides away from the nearer side.
 - Walls on the map: where the velocity asked would take the drone within ``wall_m`` of a
   wall in ``wall_tau`` seconds (and nearer than it is now), it is turned up to 60° off
   along the wall, or slowed, or stopped: the readings can be wrong (a misread side window
-  pushed it into a corridor's wall) and the map is not. The estimate is: the follow flight
-  has no re-localiser, and after 20–30 m the Flow deck's is 0.2–0.3 m off, so the margin
+  pushed it into a corridor's wall) and the map is not. The estimate is: on the camera
+  alone the follow flight does not re-localise (with a Multi-ranger deck it does, see
+  ``following.py``), and after 20–30 m the Flow deck's is 0.2–0.3 m off, so the margin
   is 0.4 m; a side window reading in the danger zone (an inner corner being cut) also
   slows the drone to a creep.
 - Backwards (a person walking at the drone) is limited to ``back_max``: the camera does not
@@ -41,7 +43,10 @@ How, and why:
   a walker does: a person lost at a corner is round it) as if it were them: along the trail
   and on along that walk, at the set distance, the camera towards them (at a creep where
   they were lost nearer than ``near_lost_m`` with nothing of the map between: beside the
-  drone, out of the picture, not gone). Then fly to where
+  drone, out of the picture, not gone). The walk starts where they were read, or where a
+  misread range puts them beyond a wall, on the open floor along the line of sight; and
+  without the part of their velocity toward the drone (walking at it, they would still be
+  in view: that part is a range read nearer and nearer). Then fly to where
   they were last seen and sweep by yawing toward the side they left by; ``land_after_s``
   after the last sighting the flight lands.
 """
@@ -60,6 +65,8 @@ FOLLOWING, SEARCHING, TRAILING = "following", "searching", "trailing"
 PATH_STEP_M = 0.2  # spacing of the predicted walk of a lost person
 OPEN_ON_M = 1.5  # open floor ahead that a predicted walk goes on along
 TURNS_DEG = (0,) + tuple(s * t for t in range(10, 91, 10) for s in (1, -1))  # smaller first
+# Where a misread range may have put a person, along the line of sight (m): nearer first.
+ALONG_SIGHT_M = np.array([s * 0.1 * k for k in range(1, 9) for s in (-1, 1)])
 
 
 @dataclass(frozen=True)
@@ -135,6 +142,7 @@ class PersonFollower:
         self._doubted = 0  # range readings in a row far off the range
         self._range_t = 0.0  # when the last range reading was taken
         self._pos: tuple[float, float, float] | None = None  # t, x, y of the person
+        self._seen_from: tuple[float, float] | None = None  # the drone, at the last sighting
         self._vel = (0.0, 0.0)
         self._last_vel = (0.0, 0.0)  # the person's velocity at the last sighting
         self._path_from: float | None = None  # the sighting the predicted walk starts at
@@ -151,6 +159,7 @@ class PersonFollower:
             return  # a prediction, or the frame the last tick already took
         self._seen_t = tr.t
         self._last_bearing = tr.bearing
+        self._seen_from = (pose.x, pose.y)
         rng = tr.range_m
         if tr.feet_angle is not None and tr.feet_angle > 0.05 and tr.width_range_m is None:
             # Where the feet meet the floor (the camera's height known) says the range better
@@ -250,18 +259,30 @@ class PersonFollower:
         if self._pos is None:
             return None
         if self._path_from != self._pos[0]:  # walked out once per sighting, then looked up
-            self._path_from, self._path = self._pos[0], self._walk_on(self.cfg.predict_max_m)
+            self._path_from, self._path = self._pos[0], self._walk_on(self.cfg.predict_max_m,
+                                                                       lost=True)
         vx, vy = self._last_vel
         k = int(min(max(math.hypot(vx, vy), 0.6) * lost_s, self.cfg.predict_max_m) / PATH_STEP_M)
         return self._path[min(k, len(self._path) - 1)]
 
-    def _walk_on(self, most_m: float) -> list[tuple[float, float]]:
+    def _walk_on(self, most_m: float, lost: bool = False) -> list[tuple[float, float]]:
         """The walk from the last sighting, ``PATH_STEP_M`` a point, ``most_m`` long at most:
         straight on while the next metre and a half is open floor, else the smallest turn
         that opens as much ahead, else the turn with the longest open run (the way the
-        corridor goes on); a dead end ends it. From the open floor nearest the sighting."""
+        corridor goes on); a dead end ends it. From the open floor nearest the sighting.
+        For a person ``lost``, without the part of their velocity toward the drone: walking
+        at it they would still be in the picture, so that part is the range misread (lab
+        walk 3: a person turning a corner 1.8 m ahead read nearer and nearer, 2.0 to 1.3 m,
+        seemed to walk back at the drone; lost, their walk was predicted back past it, and
+        the drone flew back along it)."""
         _, x, y = self._pos
         vx, vy = self._last_vel
+        if lost and self._seen_from is not None:
+            dx, dy = x - self._seen_from[0], y - self._seen_from[1]
+            d = math.hypot(dx, dy)
+            toward = -(vx * dx + vy * dy) / d if d > 1e-6 else 0.0
+            if toward > 0:
+                vx, vy = vx + toward * dx / d, vy + toward * dy / d
         if math.hypot(vx, vy) >= self.cfg.moving_min:
             heading = math.atan2(vy, vx)
         elif self._heading_xy is not None and math.hypot(*self._heading_xy) >= 0.3:
@@ -316,6 +337,18 @@ class PersonFollower:
         stayed put, and the drone flew at the wall looking the wrong way)."""
         if self.free(x, y):
             return x, y
+        if self._seen_from is not None:
+            # Along the line of sight first: the bearing is good to a degree or two, the
+            # range is what a box misreads (ring walk 101: a person turning into a narrow
+            # corridor 1.8 m ahead read 0.4 m beyond its wall; the nearest floor was the wide
+            # corridor's they had left, and their walk was predicted on along it).
+            sx, sy = self._seen_from
+            d = math.hypot(x - sx, y - sy)
+            if d > 1e-6:
+                xs, ys = x + ALONG_SIGHT_M * (x - sx) / d, y + ALONG_SIGHT_M * (y - sy) / d
+                ok = np.flatnonzero(self.frees(xs, ys) & (d + ALONG_SIGHT_M > 0.3))
+                if len(ok):
+                    return float(xs[ok[0]]), float(ys[ok[0]])
         r = np.repeat(np.arange(0.1, 0.51, 0.1), 16)
         a = np.tile(np.linspace(0.0, 2 * math.pi, 16, endpoint=False), 5)
         xs, ys = x + r * np.cos(a), y + r * np.sin(a)
@@ -485,7 +518,12 @@ class PersonFollower:
             vx, vy = vx * 0.3, vy * 0.3
         if distances is not None and now - distances.t < 0.5:
             left, centre, right = distances.as_tuple()
-            person_near = (self.range if self.range is not None else cfg.distance) - 0.6
+            # Nearer than the person seen now is something else; the person lost, anything
+            # near is (office walk 4 with the deck: lost at 0.68 m, the last range exempted
+            # every reading past 0.08 m, and the drone flew at 1.3 m/s into the person it
+            # read at 0.25 m).
+            person_near = ((self.range if self.range is not None else cfg.distance)
+                           if visible else math.inf) - 0.6
             # The person seen whole near the middle of the picture: the way straight to them
             # is open (they would be hidden otherwise), so a nearer reading in the centre
             # window is its edges (the walls of a narrow corridor) or a misreading, and does

@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..maps import CorridorMap, free_distance, free_rectangles
+from ..maps import CorridorMap, Place, free_distance, free_rectangles
 from ..planner import Leg
 from ..types import Pose, WindowDistances
 from .map_obstacles import window_fans
@@ -75,6 +75,9 @@ class RelocaliseConfig:
     mouth_turn_deg: float = 4.0  # the heading steady over those frames (a 4° turn moves the
     # edge ray's mark on a wall 1 m off by 0.14 m) ...
     mouth_forward_m: float = 0.04  # ... and this much flown along the leg
+    # A wall read past what else is known to stand in the picture (``update``'s clear_to_m,
+    # less this: a person's front, NSIDORA's error) may be that instead.
+    clear_margin_m: float = 0.4
 
 
 class CentreWindow:
@@ -170,10 +173,13 @@ class Relocaliser:
         self.P -= np.outer(gain, H @ self.P)
         return True
 
-    def update(self, pose: Pose, d: WindowDistances | None, leg: Leg | None = None) -> bool:
+    def update(self, pose: Pose, d: WindowDistances | None, leg: Leg | None = None,
+               clear_to_m: float = math.inf) -> bool:
         """Grow the uncertainty by the distance flown; take ``d`` in if it is new and usable
         (the side walls too, when ``leg``, the leg being flown, is given). True when it was
-        taken in."""
+        taken in. ``clear_to_m``: something known stands this far ahead in the picture (the
+        person a follow flight follows, in both side windows): only walls that read nearer
+        by ``clear_margin_m`` are used, and no openings."""
         cfg = self.cfg
         if self._origin is None:
             self._origin = np.array([pose.x, pose.y])
@@ -196,15 +202,17 @@ class Relocaliser:
         lag = min(max(pose.t - d.t, 0.0), 0.2)  # the frame is older: where it was taken
         px, py = p.x - pose.vx * lag, p.y - pose.vy * lag
         yaw = math.radians(p.yaw)
-        side = cfg.sides and leg is not None and self._side_walls(px, py, yaw, d, leg)
-        mouth = cfg.mouths and leg is not None and self._mouth(px, py, yaw, d, leg)
+        side = cfg.sides and leg is not None and \
+            self._side_walls(px, py, yaw, d, leg, clear_to_m - cfg.clear_margin_m)
+        mouth = cfg.mouths and leg is not None and clear_to_m == math.inf and \
+            self._mouth(px, py, yaw, d, leg)
         taken = (cfg.facing and self._facing_wall(px, py, yaw, d)) or side or mouth
         if taken:
             self._history.append((d.t, float(self.offset[0]), float(self.offset[1])))
         return taken
 
     def _side_walls(self, px: float, py: float, yaw: float, d: WindowDistances,
-                    leg: Leg) -> bool:
+                    leg: Leg, within_m: float = math.inf) -> bool:
         """A cross-track fix from the two side windows. Flying down a corridor, each side
         window's nearest surface is that side's wall, at the window's outer edge (the edge
         ray meets the wall most steeply): a reading r there puts the wall r·sin(edge) to the
@@ -223,6 +231,8 @@ class Relocaliser:
         # nothing nearer inside either window (a corridor's mouth, a room, an end wall).
         for sign, wall in ((1, half - cross), (-1, half + cross)):
             expected = wall / math.sin(edge + sign * psi)
+            if expected > within_m:
+                return False
             rays = [self._window.cast(px, py, yaw, sign * a, expected + 0.5)
                     for a in (edge, edge / 2, 0.0)]
             if abs(rays[0] - expected) > 0.05 or min(rays[1:]) < expected:
@@ -326,6 +336,26 @@ class Relocaliser:
             return False
         self.fixes += 1
         return True
+
+
+def corridor_leg(m: CorridorMap, x: float, y: float, yaw: float,
+                 within_deg: float = 15.0) -> Leg | None:
+    """The corridor (x, y) lies in, as a leg the way the drone faces (``yaw`` rad): for a
+    flight with no route (following a person), the leg ``Relocaliser.update`` fixes the
+    side walls against. None in a room, or where no corridor's axis lies within
+    ``within_deg`` of the yaw either way."""
+    for c in m.corridors:
+        x0, y0, ux, uy = c.axis
+        along = (x - x0) * ux + (y - y0) * uy
+        if not (0.0 <= along <= c.length and abs(-(x - x0) * uy + (y - y0) * ux) <= c.width / 2):
+            continue
+        off = abs(math.degrees(wrap(yaw - math.atan2(uy, ux))))
+        a, b = Place(c.a, c.ends[0]), Place(c.b, c.ends[1])
+        if off <= within_deg:
+            return Leg(a, b, c.length, c.width)
+        if off >= 180.0 - within_deg:
+            return Leg(b, a, c.length, c.width)
+    return None
 
 
 def _leg_frame(leg: Leg, yaw: float) -> tuple[float, np.ndarray, np.ndarray]:

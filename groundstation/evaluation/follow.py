@@ -43,7 +43,7 @@ _SETUP: dict = {}
 
 def _init(detector: str, heading: str | None, perception: str, kit: dict | None = None) -> None:
     """``kit``: the simulated drone's, as dry_run_follow's keywords (camera_latency,
-    multiranger)."""
+    multiranger, relocalise)."""
     _SETUP.update(detector=detector, heading=heading, perception=perception, kit=dict(kit or {}))
 
 
@@ -66,7 +66,7 @@ def follow_one(walk: Walk) -> WalkOutcome:
 def evaluate(maps: list[str], n: int, seed: int, detector: str, heading: str | None,
              perception: str, jobs: int = 2, ablation: bool = True, progress=print,
              out: str | None = None, camera_latency: float = 0.0,
-             multiranger: bool = False) -> dict:
+             multiranger: bool = False, relocalise: bool = False) -> dict:
     walks = [Walk(m, seed + k, ff) for m in maps for k in range(n)
              for ff in ((True, False) if ablation and heading else (heading is not None,))]
     wall0 = time.monotonic()
@@ -79,11 +79,12 @@ def evaluate(maps: list[str], n: int, seed: int, detector: str, heading: str | N
                  f"{100 * o.in_view:.0f} %, distance error {o.distance_error_m:.2f} m, "
                  f"collisions {o.collisions}" + (f" ({o.error})" if o.error else ""))
 
-    kit = {"camera_latency": camera_latency, "multiranger": multiranger}
+    kit = {"camera_latency": camera_latency, "multiranger": multiranger,
+           "relocalise": relocalise}
     fly_all(follow_one, walks, jobs, _init, (detector, heading, perception, kit), done)
     result = {"walks": len(outcomes), "wall_s": time.monotonic() - wall0, "detector": detector,
               "heading": heading, "perception": perception, "camera_latency_s": camera_latency,
-              "multiranger": multiranger}
+              "multiranger": multiranger, "relocalise": relocalise}
     for ff in (True, False):
         arm = [o for o in outcomes if o.feed_forward == ff]
         if not arm:

@@ -178,7 +178,7 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
                    realtime: bool = False, start_after: float = 4.0,
                    mode: str = "onboard", recorder=None,
                    camera_latency: float = 0.0, multiranger: bool = False,
-                   ranges: bool = True) -> FollowRunResult:
+                   ranges: bool = True, relocalise: bool = False) -> FollowRunResult:
     """Follow a simulated person walking ``walk`` ((path, start) from :func:`follow_walk`,
     generated from ``seed`` if None) with the real follow flight. ``detector``: what
     ``perception.people.make_detector`` takes, or "oracle" (the exact boxes);
@@ -242,7 +242,7 @@ def dry_run_follow(m: CorridorMap, *, seed: int = 0, walk=None, speed: float = 1
                                                        feed_forward=feed_forward),
                 progress=progress, explain_crash=lambda: f"simulator: {sim.crash_reason}"
                 if sim.crash_reason else "", recorder=recorder, ranges=ranges,
-                hfov_deg=world.camera.hfov_deg)
+                hfov_deg=world.camera.hfov_deg, relocalise=relocalise)
         finally:
             truth.cancel()
 
