@@ -32,8 +32,8 @@ How, and why:
   wall in ``wall_tau`` seconds (and nearer than it is now), it is turned up to 60° off
   along the wall, or slowed, or stopped: the readings can be wrong (a misread side window
   pushed it into a corridor's wall) and the map is not. The estimate is: on the camera
-  alone the follow flight does not re-localise (with a Multi-ranger deck it does, see
-  ``following.py``), and after 20–30 m the Flow deck's is 0.2–0.3 m off, so the margin
+  alone the follow flight does not re-localise (with a Multi-ranger deck it can:
+  ``following.py``, ``relocalise``), and after 20–30 m the Flow deck's is 0.2–0.3 m off, so the margin
   is 0.4 m; a side window reading in the danger zone (an inner corner being cut) also
   slows the drone to a creep.
 - Backwards (a person walking at the drone) is limited to ``back_max``: the camera does not
