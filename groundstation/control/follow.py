@@ -33,9 +33,9 @@ How, and why:
   along the wall, or slowed, or stopped: the readings can be wrong (a misread side window
   pushed it into a corridor's wall) and the map is not. The estimate is: on the camera
   alone the follow flight does not re-localise (with a Multi-ranger deck it can:
-  ``following.py``, ``relocalise``), and after 20–30 m the Flow deck's is 0.2–0.3 m off, so the margin
-  is 0.4 m; a side window reading in the danger zone (an inner corner being cut) also
-  slows the drone to a creep.
+  ``following.py``, ``relocalise``), and after 20–30 m the Flow deck's is 0.2–0.3 m off,
+  so the margin is 0.4 m; a side window reading in the danger zone (an inner corner being
+  cut) also slows the drone to a creep.
 - Backwards (a person walking at the drone) is limited to ``back_max``: the camera does not
   see behind; people step aside for a hovering drone.
 - Lost (no detection for ``lost_after_s``): for ``predict_s``, follow where the person
@@ -330,11 +330,13 @@ class PersonFollower:
         return path
 
     def _onto_floor(self, x: float, y: float) -> tuple[float, float] | None:
-        """The nearest open floor point (the free test's margin from the walls) within 0.5 m:
-        (x, y) itself where it is open, None where none is. A sighting's range is often a few tenths off, and a person read
-        nearer a wall than the free test allows walked on nowhere from there (office walk 2:
-        0.12 m from the far wall of the corridor the person had turned into; the prediction
-        stayed put, and the drone flew at the wall looking the wrong way)."""
+        """An open floor point (the free test's margin from the walls) for a sighting at
+        (x, y): (x, y) itself where it is open; else along the line of sight from the drone,
+        else the nearest within 0.5 m; None where none is. A sighting's range is often a few
+        tenths off, and a person read nearer a wall than the free test allows walked on
+        nowhere from there (office walk 2: 0.12 m from the far wall of the corridor the
+        person had turned into; the prediction stayed put, and the drone flew at the wall
+        looking the wrong way)."""
         if self.free(x, y):
             return x, y
         if self._seen_from is not None:
@@ -519,9 +521,9 @@ class PersonFollower:
         if distances is not None and now - distances.t < 0.5:
             left, centre, right = distances.as_tuple()
             # Nearer than the person seen now is something else; the person lost, anything
-            # near is (office walk 4 with the deck: lost at 0.68 m, the last range exempted
-            # every reading past 0.08 m, and the drone flew at 1.3 m/s into the person it
-            # read at 0.25 m).
+            # near is (office walk 4, deck and re-localiser: lost at 0.68 m, the last range
+            # exempted every reading past 0.08 m, and the drone flew at 1.3 m/s into the
+            # person it read at 0.25 m).
             person_near = ((self.range if self.range is not None else cfg.distance)
                            if visible else math.inf) - 0.6
             # The person seen whole near the middle of the picture: the way straight to them
