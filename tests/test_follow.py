@@ -465,8 +465,8 @@ def test_follower_closes_in_before_the_person_turns_a_corner_out_of_sight():
 def test_follower_lost_near_the_person_stops_short_of_what_it_reads_ahead():
     """Seen last 0.7 m ahead, then lost: it goes on to where they were at a creep, and a
     centre reading in the danger zone stops it. Seen, a reading beyond ``range - 0.6`` would
-    be the person themselves; lost, it is whatever it reads (office walk 4 with the deck:
-    the last range let the drone fly on into the person read at 0.25 m)."""
+    be the person themselves; lost, it is whatever it reads (office walk 4 with the deck and
+    the re-localiser: the last range let the drone fly on into the person read at 0.25 m)."""
     def run(centre):
         f = PersonFollower()
         f.step(_pose(), _track(0.0, 0.7, 0.0), WindowDistances(0.0, 2.0, 2.0, 2.0), 0.0)
