@@ -345,10 +345,9 @@ def corridor_leg(m: CorridorMap, x: float, y: float, yaw: float,
     side walls against. None in a room, or where no corridor's axis lies within
     ``within_deg`` of the yaw either way."""
     for c in m.corridors:
-        x0, y0, ux, uy = c.axis
-        along = (x - x0) * ux + (y - y0) * uy
-        if not (0.0 <= along <= c.length and abs(-(x - x0) * uy + (y - y0) * ux) <= c.width / 2):
+        if not c.contains(x, y):
             continue
+        _, _, ux, uy = c.axis
         off = abs(math.degrees(wrap(yaw - math.atan2(uy, ux))))
         a, b = Place(c.a, c.ends[0]), Place(c.b, c.ends[1])
         if off <= within_deg:
