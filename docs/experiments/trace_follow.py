@@ -11,7 +11,7 @@ heading feed-forward). Columns of the truth: row, range (m), bearing (deg, left 
 camera's axis), seen / hidden (the line of sight is blocked) / outside (the picture), the
 drone's x y, the person's x y, and (index, range, bearing, seen) of the others near.
 Columns of a step: time, state, pose, the three obstacle readings, the follower's range,
-the other people in the track (range, bearing right of the axis, head angle), command.
+the followed track's box (pixels; None: no track), command.
 """
 import argparse
 import math
@@ -58,11 +58,10 @@ def main() -> None:
     def follower_step(self, pose, track, distances, now):
         c = step(self, pose, track, distances, now)
         if a.from_s is not None and now >= a.from_s:
-            others = [(round(r, 2), round(math.degrees(b)), head and round(head, 2))
-                      for r, b, head in getattr(track, "others", ())]
+            box = track and [round(v) for v in track.box]
             steps.append((round(now, 2), c.state, round(pose.x, 2), round(pose.y, 2),
                           round(pose.yaw), distances and [round(v, 2) for v in distances.as_tuple()],
-                          self.range and round(self.range, 2), others,
+                          self.range and round(self.range, 2), box,
                           round(c.vx, 2), round(c.vy, 2), round(c.yaw_rate)))
         return c
 
