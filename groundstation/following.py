@@ -119,6 +119,8 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
     Off by default: over the 136 walks it fixed a collision the drift caused and lost three
     walks elsewhere (docs/results-heading.md, thirty-eighth session)."""
     wall0 = time.monotonic()
+    # The map's distance field (up to a second to build) before the flight, not in a step.
+    await asyncio.to_thread(m.wall_distance, *m.start.xy)
     tracks: Latest[PersonTrack | None] = Latest("people")
     # The obstacle network reads each frame after the people pipeline has: on 2 cores the two
     # networks side by side slowed the detector, whose track is what the setpoint waits for
@@ -130,7 +132,8 @@ async def follow_person(drone: Drone, uri: str, camera: FrameSource, model: Obst
         loop = asyncio.get_running_loop()
         follower = PersonFollower(config, free=lambda x, y: m.is_free(x, y, margin=0.25),
                                   clearance=m.clearance, clearances=m.clearances,
-                                  frees=lambda xs, ys: m.clearances(xs, ys) >= 0.25)
+                                  frees=lambda xs, ys: m.clearances(xs, ys) >= 0.25,
+                                  floor_clearance=m.wall_distance)
         # With the deck only: its side ranges bound the side windows, and the fixes pulled the
         # estimate toward the truth; on NSIDORA's side windows alone, the person in them, they
         # pushed it away (office walk 101: 0.18 → 0.13 m off on average with the deck,

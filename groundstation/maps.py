@@ -119,6 +119,9 @@ class Person:
     speed: float
 
 
+FIELD_RES_M = 0.04  # m, the grid of ``CorridorMap.wall_distances``
+
+
 @dataclass
 class CorridorMap:
     name: str
@@ -180,6 +183,59 @@ class CorridorMap:
             rooms = np.minimum(hx - np.abs(xs - cx), hy - np.abs(ys - cy))
             best = np.concatenate([best, rooms], axis=-1)
         return best.max(axis=-1)
+
+    def wall_distance(self, x: float, y: float) -> float:
+        """Metres from (x, y) to the nearest wall of the floor as a whole, negative outside:
+        where corridors and rooms meet, each is open to the others (``clearance`` counts
+        their walls there, a lower bound that puts walls across a junction's floor)."""
+        field, x0, y0 = self._distance_field()
+        fx, fy = (x - x0) / FIELD_RES_M, (y - y0) / FIELD_RES_M
+        i, j = math.floor(fx), math.floor(fy)
+        if not (0 <= i < field.shape[1] - 1 and 0 <= j < field.shape[0] - 1):
+            return self.clearance(x, y)
+        tx, ty = fx - i, fy - j
+        (a, b), (c, d) = field[j:j + 2, i:i + 2].tolist()
+        return (a * (1 - tx) + b * tx) * (1 - ty) + (c * (1 - tx) + d * tx) * ty
+
+    def wall_distances(self, xs, ys) -> np.ndarray:
+        """``wall_distance`` at many points at once: bilinear in a distance field on a
+        ``FIELD_RES_M`` grid (within about 2 cm of the geometry's distance); beyond the
+        field, ``clearances`` (a point there is a metre or more off the floor)."""
+        xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+        field, x0, y0 = self._distance_field()
+        fx, fy = (xs - x0) / FIELD_RES_M, (ys - y0) / FIELD_RES_M
+        ny, nx = field.shape
+        i = np.clip(np.floor(fx).astype(int), 0, nx - 2)
+        j = np.clip(np.floor(fy).astype(int), 0, ny - 2)
+        tx, ty = np.clip(fx - i, 0.0, 1.0), np.clip(fy - j, 0.0, 1.0)
+        d = (field[j, i] * (1 - tx) + field[j, i + 1] * tx) * (1 - ty) + \
+            (field[j + 1, i] * (1 - tx) + field[j + 1, i + 1] * tx) * ty
+        off = (fx < 0) | (fy < 0) | (fx > nx - 1) | (fy > ny - 1)
+        if np.any(off):
+            d = np.where(off, self.clearances(xs, ys), d)
+        return d
+
+    def _distance_field(self):
+        """(field, x0, y0): signed metres to the floor's edge at the centres of a
+        ``FIELD_RES_M`` grid from (x0, y0) over the map's bounds and a metre round them."""
+        key = (len(self.corridors), len(self.rooms))
+        cached = getattr(self, "_field", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        import cv2
+        bx0, by0, bx1, by1 = self.bounds()
+        x0, y0 = bx0 - 1.0, by0 - 1.0
+        xs = x0 + FIELD_RES_M * np.arange(int((bx1 + 1.0 - x0) / FIELD_RES_M) + 2)
+        ys = y0 + FIELD_RES_M * np.arange(int((by1 + 1.0 - y0) / FIELD_RES_M) + 2)
+        floor = np.concatenate([self.clearances(*np.meshgrid(xs, ys[k:k + 32])) >= 0
+                                for k in range(0, len(ys), 32)]).astype(np.uint8)
+        # Pixel centre to the nearest pixel centre across the edge, less half a pixel: the edge.
+        inside = cv2.distanceTransform(floor, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        outside = cv2.distanceTransform(1 - floor, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        field = (np.where(floor > 0, inside, -outside) - np.where(floor > 0, 0.5, -0.5)) \
+            * FIELD_RES_M
+        self._field = (key, (field.astype(np.float64), float(x0), float(y0)))
+        return self._field[1]
 
     def _feature_arrays(self):
         key = (len(self.corridors), len(self.rooms))

@@ -695,3 +695,30 @@ def test_a_lost_person_is_not_predicted_to_walk_back_past_the_drone():
         f.step(_pose(*drone, t=0.5 * k), _sighting(drone, person, 0.5 * k), None, 0.5 * k)
     x, y = f.predicted(2.0)
     assert math.hypot(x, y) > math.hypot(1.8, 0.6) + 0.3 and y > 1.5  # on across, away
+
+
+def test_the_follower_is_not_held_by_a_wall_each_corridor_puts_across_a_junction():
+    """Where a corridor leaves another at 40°, each corridor's own walls (the map's
+    ``clearance``) cross the junction's floor. Where by them every way within 60° nears a wall,
+    the floor's own (``wall_distance``) decide (unseen99 walk 1004: held 14 s by such a wall
+    while the person walked on); elsewhere the corridors' own still do."""
+    from groundstation.maps import parse_map
+    m = parse_map({"name": "y", "cruise_height": 1.0,
+                   "places": [{"id": "a", "xy": [0, 0]}, {"id": "b", "xy": [10, 0]},
+                              {"id": "c", "xy": [4, 5]}],
+                   "corridors": [{"between": ["a", "b"], "width": 3.0},
+                                 {"between": ["b", "c"], "width": 2.0}]})
+    own = PersonFollower(free=lambda x, y: m.is_free(x, y, margin=0.25),
+                         clearance=m.clearance, clearances=m.clearances)
+    floor = PersonFollower(free=lambda x, y: m.is_free(x, y, margin=0.25),
+                           clearance=m.clearance, clearances=m.clearances,
+                           floor_clearance=m.wall_distance)
+    # In the junction, facing down into the wide corridor: 0.39 m from the slanting
+    # corridor's wall and the wide one's, both open floor here; 0.63 m from a real one.
+    pose = Pose(0.0, 7.25, 1.5, 1.0, 225.0, 0.0, 0.0, 0)
+    assert own._within_walls(pose, 0.5, 0.0) == (0.0, 0.0)
+    assert floor._within_walls(pose, 0.5, 0.0) == pytest.approx((0.5, 0.0))
+    # Facing the wedge between the corridors, 0.4 m from its wall: stopped either way.
+    pose = Pose(0.0, 4.0, 1.1, 1.0, 90.0, 0.0, 0.0, 0)
+    assert own._within_walls(pose, 1.0, 0.0) == floor._within_walls(pose, 1.0, 0.0) == (0, 0)
+

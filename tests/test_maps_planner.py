@@ -236,6 +236,47 @@ def test_clearance_is_the_distance_to_the_nearest_wall_and_agrees_with_is_free()
         assert list(m.clearances(xs, ys)) == [m.clearance(x, y) for x, y in zip(xs, ys)]
 
 
+def test_wall_distance_is_the_floors_own_where_corridors_meet():
+    """A corridor off a straight one at 40°: ``clearance`` (each corridor's own walls)
+    puts walls across the junction's floor; ``wall_distance`` is the distance to the edge of
+    the floor as a whole, checked against that edge sampled every centimetre."""
+    import numpy as np
+    doc = {"name": "y", "cruise_height": 1.0,
+           "places": [{"id": "a", "xy": [0, 0]}, {"id": "b", "xy": [10, 0]},
+                      {"id": "c", "xy": [4, 5]}],
+           "corridors": [{"between": ["a", "b"], "width": 3.0},
+                         {"between": ["b", "c"], "width": 2.0}]}
+    m = parse_map(doc)
+    edge = []
+    for f in m.corridors:
+        x0, y0, ux, uy = f.axis
+        h = f.width / 2
+        for s in np.arange(-h, f.length + h, 0.01):
+            for a in (-h, h):  # both sides, then both ends
+                edge.append((x0 + s * ux - a * uy, y0 + s * uy + a * ux))
+        for a in np.arange(-h, h, 0.01):
+            for s in (-h, f.length + h):
+                edge.append((x0 + s * ux - a * uy, y0 + s * uy + a * ux))
+    edge = np.array(edge)
+    # An edge of one corridor inside the other is open floor, not a wall.
+    edge = edge[m.clearances(edge[:, 0], edge[:, 1]) < 0.005]
+    rng = np.random.default_rng(3)
+    xs, ys = rng.uniform(-2, 12, 4000), rng.uniform(-2, 7, 4000)
+    inside = m.clearances(xs, ys) > 0
+    xs, ys = xs[inside][:300], ys[inside][:300]
+    truth = np.hypot(xs[:, None] - edge[None, :, 0], ys[:, None] - edge[None, :, 1]).min(axis=1)
+    got = m.wall_distances(xs, ys)
+    assert np.abs(got - truth).max() < 0.035
+    assert [m.wall_distance(x, y) for x, y in zip(xs[:20], ys[:20])] == pytest.approx(got[:20])
+    lower = m.clearances(xs, ys)
+    assert (got > lower - 0.035).all() and (got > lower + 0.3).any()  # the junction opened
+    # In the junction, near both corridors' side walls, each inside the other: they say
+    # 0.5 m; the floor is open for 1.4 m.
+    assert m.clearance(8.0, 1.0) < 0.51 and m.wall_distance(8.0, 1.0) > 1.4
+    assert m.wall_distance(-5.0, 0.0) == pytest.approx(-3.5, abs=0.03)  # off the floor
+    assert m.wall_distance(0.0, 1.6) < 0
+
+
 # ---------------------------------------------------------------------- map check
 FLAWED = {
     "name": "flawed", "cruise_height": 1.0,

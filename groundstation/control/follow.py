@@ -35,7 +35,9 @@ How, and why:
   alone the follow flight does not re-localise (with a Multi-ranger deck it can:
   ``following.py``, ``relocalise``), and after 20–30 m the Flow deck's is 0.2–0.3 m off,
   so the margin is 0.4 m; a side window reading in the danger zone (an inner corner being
-  cut) also slows the drone to a creep.
+  cut) also slows the drone to a creep. The walls are each corridor's own
+  (``CorridorMap.clearance``: inner corners square, a margin more); where they leave no
+  way on, the floor's own (``wall_distance``), which puts none across a slanting junction.
 - Backwards (a person walking at the drone) is limited to ``back_max``: the camera does not
   see behind; people step aside for a hovering drone.
 - Lost (no detection for ``lost_after_s``): for ``predict_s``, follow where the person
@@ -124,12 +126,13 @@ class PersonFollower:
     margin): trail points a bad range puts inside a wall are not flown to; ``frees``, the
     same for arrays of points, if given. ``clearance(x, y)``: metres from a map point to the
     nearest wall (``CorridorMap.clearance``); ``clearances``, the same for arrays of points
-    (``CorridorMap.clearances``), if given."""
+    (``CorridorMap.clearances``), if given; ``floor_clearance(x, y)``, to the nearest wall of
+    the floor as a whole (``CorridorMap.wall_distance``), if given."""
 
     def __init__(self, config: FollowConfig = FollowConfig(), free=None, clearance=None,
-                 clearances=None, frees=None):
+                 clearances=None, frees=None, floor_clearance=None):
         self.cfg = config
-        self.free, self.clearance = free, clearance
+        self.free, self.clearance, self.floor_clearance = free, clearance, floor_clearance
         # Lines of sight and open runs test many points at once, on the latency path (a
         # point at a time they took 1–2 ms a step); without the map's array forms, one by one.
         self.clearances = clearances or (np.vectorize(clearance, otypes=[float])
@@ -563,17 +566,25 @@ class PersonFollower:
         speed = math.hypot(vx, vy)
         if speed < 1e-6:
             return vx, vy
-        cfg, here = self.cfg, self.clearance(pose.x, pose.y)
+        cfg = self.cfg
         way = math.atan2(vy, vx)
         yaw = math.radians(pose.yaw)
-        for scale in (1.0, 0.5, 0.25):
-            for turn in (0, 30, -30, 60, -60):
-                a = way + math.radians(turn)
-                d = scale * speed * cfg.wall_tau
-                ahead = (pose.x + d * math.cos(yaw + a), pose.y + d * math.sin(yaw + a))
-                if self.clearance(*ahead) >= min(cfg.wall_m, here):
-                    s = scale * speed
-                    return s * math.cos(a), s * math.sin(a)
+        # Each corridor's own walls first (their inner corners square: a margin the drifting
+        # estimate needs); where they leave no way, the floor's own, which where corridors
+        # meet at a slant has none across the junction (unseen99 walk 1004: held 14 s by
+        # one while the person walked on).
+        for clearance in (self.clearance, self.floor_clearance):
+            if clearance is None:
+                continue
+            here = clearance(pose.x, pose.y)
+            for scale in (1.0, 0.5, 0.25):
+                for turn in (0, 30, -30, 60, -60):
+                    a = way + math.radians(turn)
+                    d = scale * speed * cfg.wall_tau
+                    ahead = (pose.x + d * math.cos(yaw + a), pose.y + d * math.sin(yaw + a))
+                    if clearance(*ahead) >= min(cfg.wall_m, here):
+                        s = scale * speed
+                        return s * math.cos(a), s * math.sin(a)
         return 0.0, 0.0
 
 
