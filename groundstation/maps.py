@@ -199,7 +199,7 @@ class CorridorMap:
 
     def wall_distances(self, xs, ys) -> np.ndarray:
         """``wall_distance`` at many points at once: bilinear in a distance field on a
-        ``FIELD_RES_M`` grid (within about 2 cm of the geometry's distance); beyond the
+        ``FIELD_RES_M`` grid (within 3.5 cm of the geometry's distance); beyond the
         field, ``clearances`` (a point there is a metre or more off the floor)."""
         xs, ys = np.asarray(xs, float), np.asarray(ys, float)
         field, x0, y0 = self._distance_field()
@@ -222,7 +222,7 @@ class CorridorMap:
         cached = getattr(self, "_field", None)
         if cached is not None and cached[0] == key:
             return cached[1]
-        import cv2
+        import cv2  # here: the map module loads without OpenCV (map check, the planner)
         bx0, by0, bx1, by1 = self.bounds()
         x0, y0 = bx0 - 1.0, by0 - 1.0
         xs = x0 + FIELD_RES_M * np.arange(int((bx1 + 1.0 - x0) / FIELD_RES_M) + 2)
