@@ -158,6 +158,52 @@ def test_tracker_keeps_the_followed_person_apart_from_a_passer_by_by_their_colou
     assert run(with_colours=False).box == pytest.approx(beside)  # 100 + 7 · 10
 
 
+def test_the_person_seen_clear_again_takes_back_a_box_a_passer_by_took_over():
+    """A passer-by (green, yellow) stands in front of the followed person (red, blue), boxed
+    together with a second, overlapping box that shows no colours: the boxes alone give them
+    the followed person's track. The followed person, seen clear beside them frame after
+    frame, is followed again (unseen7373 walk 1301); without that rule, the passer-by."""
+    red, blue, green, yellow = (30, 30, 200), (180, 60, 30), (40, 190, 40), (30, 210, 230)
+    here = _box(100)
+
+    def run(verify_s):
+        tr = PersonTracker()
+        tr.verify_s = verify_s
+        for k in range(10):
+            tr.update(k / 15, [Detection(here, 1.0)], _frame([(here, red, blue)]))
+        for k in range(10, 30):
+            x = 100 + 2 * (k - 10)  # the passer-by walks slowly on
+            p, legs = _box(x), (x + 4, 100, x + 26, 150)
+            people = [(p, green, yellow)] + ([(_box(30), red, blue)] if k >= 14 else [])
+            boxes = [p, legs] + ([_box(30)] if k >= 14 else [])
+            tr.update(k / 15, [Detection(b, 1.0) for b in boxes], _frame(people))
+        return tr.target.box
+
+    assert run(verify_s=0.5) == pytest.approx(_box(30))
+    assert run(verify_s=1e9) == pytest.approx(_box(138))  # 100 + 2 · 19
+
+
+def test_a_box_that_turns_unlike_them_gives_way_at_once_to_one_that_looks_like_them():
+    """A passer-by dressed a little like the followed person steps into their box as they
+    walk off to the left, seen clear (unseen9292 walk 1400). Two sightings unlike them in
+    the box and two like them beside it are enough: the drone turns after the person before
+    the box has gone a half second unverified, and before they leave the picture."""
+    red, blue, violet = (30, 30, 200), (180, 60, 30), (60, 40, 170)
+    here = _box(100)
+    tr = PersonTracker()
+    for k in range(10):
+        tr.update(k / 15, [Detection(here, 1.0)], _frame([(here, red, blue)]))
+    targets = []
+    for k in range(10, 16):
+        p, a = _box(100 + 2 * (k - 10)), _box(60 - 3 * (k - 10))
+        legs = (p[0] + 4, 100, p[0] + 26, 150)
+        people = [(p, violet, blue), (a, red, blue)]
+        boxes = [p, a] + ([legs] if k >= 12 else [])  # then no colours in the box
+        tr.update(k / 15, [Detection(b, 1.0) for b in boxes], _frame(people))
+        targets.append(tr.target.box[0] < 80)  # the person on the left
+    assert targets[:1] == [False] and targets[2:] == [True] * 4
+
+
 def test_the_tracker_gets_one_box_of_a_near_person_the_detector_boxed_twice():
     from groundstation.perception.people import PersonDetector, PersonPerception
     from groundstation.types import Frame
@@ -266,9 +312,16 @@ def test_a_person_cut_by_the_picture_is_taken_as_near_as_their_box_says():
     feet_cut = PersonTrack(0.21, 1, (100, 40, 150, 160), True, None, 0.0, None, cut_below=True)
     f.step(_pose(t=0.21), feet_cut, None, 0.21)
     assert f.range == pytest.approx(2.0)  # no nearer than the feet would show
-    head_cut = PersonTrack(0.28, 1, (60, 0, 200, 160), True, None, 0.0, None, cut_below=True,
-                           width_range_m=0.46)
-    cmd = f.step(_pose(t=0.28), head_cut, None, 0.28)
+    # Head cut off too: the box's width says 0.46 m. Once could be a loose box (unseen8181
+    # walk 1402); three frames in a row are taken.
+    ranges = []
+    for k in range(3):
+        t = 0.28 + 0.07 * k
+        head_cut = PersonTrack(t, 1, (60, 0, 200, 160), True, None, 0.0, None,
+                               cut_below=True, width_range_m=0.46)
+        cmd = f.step(_pose(t=t), head_cut, None, t)
+        ranges.append(f.range)
+    assert ranges[:2] == [pytest.approx(2.0)] * 2
     assert f.range == pytest.approx(0.46) and cmd.vx < 0  # backs away
 
 
@@ -390,9 +443,10 @@ def test_a_box_cut_at_the_top_gives_its_width_not_its_bottom_edge_as_the_range()
     f = PersonFollower()
     for k in range(4):
         f.step(_pose(t=0.1 * k), _track(0.1 * k, 2.0, 0.0), None, 0.1 * k)
-    near = PersonTrack(0.4, 1, (60, 0, 166, 146), True, None, 0.0, None, feet_angle=0.48,
-                       width_range_m=0.6)
-    f.step(_pose(t=0.4), near, None, 0.4)
+    for t in (0.4, 0.47, 0.54):  # three in a row: a jump that near is doubted once
+        near = PersonTrack(t, 1, (60, 0, 166, 146), True, None, 0.0, None, feet_angle=0.48,
+                           width_range_m=0.6)
+        f.step(_pose(t=t), near, None, t)
     assert f.range == pytest.approx(0.6)
     fresh = PersonFollower()  # the head in the picture: the bottom edge is where they stand
     fresh.step(_pose(), PersonTrack(0.0, 1, (100, 40, 140, 146), True, None, 0.0, None,

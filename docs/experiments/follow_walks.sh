@@ -2,16 +2,18 @@
 # The 136 follow walks of docs/results-heading.md: the five maps and nine generated buildings
 # in five groups, each an `eval follow` run. A developer's aid (about 15 min on 2 cores).
 #
-#   bash docs/experiments/follow_walks.sh OUT [--fresh] [eval follow flags ...]
+#   bash docs/experiments/follow_walks.sh OUT [--fresh | --base N] [eval follow flags ...]
 #
 # --fresh: the seeds 1000 higher (walks no session has tuned on; thirty-ninth session).
+# --base N: the seeds N higher (--base 2000: a third set, forty-first session).
 # The generated buildings must exist (`groundstation map generate --seed S --places P --out
 # data/maps/unseenS.yaml` for S, P in 99 18, 77 16, 55 14, 33 15, 1218 16, 4242 14, 8181 16,
 # 9292 16, 1313 16, 5151 16, 6262 16, 7373 16). Per-walk results: OUT/<group>/walks.jsonl.
 set -euo pipefail
-out=${1:?usage: follow_walks.sh OUT [--fresh] [eval follow flags ...]}; shift
+out=${1:?usage: follow_walks.sh OUT [--fresh | --base N] [eval follow flags ...]}; shift
 base=0
-if [ "${1:-}" = "--fresh" ]; then base=1000; shift; fi
+if [ "${1:-}" = "--fresh" ]; then base=1000; shift
+elif [ "${1:-}" = "--base" ]; then base=${2:?--base needs a number}; shift 2; fi
 d=data/maps
 five="maps/lab.yaml maps/ring.yaml maps/office.yaml $d/unseen99.yaml $d/unseen77.yaml"
 run() {  # group, seed, walks per map, maps...

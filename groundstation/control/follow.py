@@ -12,7 +12,8 @@ How, and why:
   see it); one reading off by more than a third of it, beyond what the time since the last
   reading allows, is doubted until three in a row agree: a bad box (a passer-by's legs) must
   not make the person jump. A box the picture cuts gives no reading: feet cut off, the
-  person is no further than the set distance; head cut off too, as near as its width says.
+  person is no further than the set distance; head cut off too, as near as its width says
+  (doubted as a jump is: a loose box, or one the pitching camera cuts, is wide).
 - Speed along the trail closes the error between the trail length (drone → person) and the
   set distance, plus, with ``feed_forward``, the person's own velocity: their walking speed
   (from how their position moved, smoothed) along the walking direction the heading network
@@ -183,24 +184,19 @@ class PersonFollower:
                 # a person turning back at the walk's end read 2.0 m at 0.4 m, and the drone
                 # landed on them). Not for the feet alone: a walker's box is wider than
                 # their shoulders, and read so a person at 2.4 m was 1.2-1.4 m.
+                # Doubted as any reading is (unseen8181 walk 1402: one loose box cut at the
+                # top read 0.84 m for 2.2; held there, the drone waited for a person
+                # walking away round a corner).
                 if tr.cut_below:
                     self.range = min(self.range, self.cfg.distance)
-                if tr.width_range_m is not None and tr.width_range_m < self.range:
+                if tr.width_range_m is not None and tr.width_range_m < self.range and \
+                        not self._doubt(tr.width_range_m, tr.t):
                     self.range = tr.width_range_m
                     self._to_trail(*self._at(pose, tr))  # the way to them ends there
             return
-        if self.range is not None and abs(rng - self.range) > \
-                self.cfg.range_gate * self.range + self.cfg.range_rate * (tr.t - self._range_t):
-            # A person does not jump: one box off by a third (a passer-by's legs, a wall's
-            # edge) is not taken; a few in a row are (unseen4242 walk 200: one box read 3.9 m
-            # for 2.4, and the drone sped up past a walker; unseen77 walk 102: 0.8 m for 2.2,
-            # and the walk predicted from it turned back). Since the last reading taken, the
-            # range may have changed at up to ``range_rate`` (feet cut off give no reading).
-            self._doubted += 1
-            if self._doubted < self.cfg.range_gate_n:
-                return
-            self.range = None
-        self._doubted, self._range_t = 0, tr.t
+        if self._doubt(rng, tr.t):
+            return
+        self._range_t = tr.t
         # Box heights are noisy (a detector's box, a stride): the range is smoothed.
         self.range = rng if self.range is None else \
             self.range + self.cfg.range_smoothing * (rng - self.range)
@@ -214,6 +210,22 @@ class PersonFollower:
         self._pos = (tr.t, x, y)
         self._last_vel = self._vel
         self._to_trail(x, y)
+
+    def _doubt(self, rng: float, t: float) -> bool:
+        """Whether a range reading is left untaken. A person does not jump: one box off by
+        a third (a passer-by's legs, a wall's edge) is not taken; a few in a row are
+        (unseen4242 walk 200: one box read 3.9 m for 2.4, and the drone sped up past a
+        walker; unseen77 walk 102: 0.8 m for 2.2, and the walk predicted from it turned
+        back); then the range starts again from them. Since the last reading taken, the
+        range may have changed at up to ``range_rate`` (feet cut off give no reading)."""
+        if self.range is not None and abs(rng - self.range) > \
+                self.cfg.range_gate * self.range + self.cfg.range_rate * (t - self._range_t):
+            self._doubted += 1
+            if self._doubted < self.cfg.range_gate_n:
+                return True
+            self.range = None
+        self._doubted = 0
+        return False
 
     def _at(self, pose: Pose, tr: PersonTrack) -> tuple[float, float]:
         """Where the person is on the map, at the range along the track's bearing."""

@@ -18,7 +18,9 @@ value histograms of the torso and of the legs), DeepSORT's idea without a learne
 embedding: a passer-by who crosses in front of the followed person takes over a box, and
 boxes alone then hand them the followed person's identity. The colours keep the two apart
 in the assignment, notice when the followed track has become someone else, and pick the
-followed person out again when they come back into view.
+followed person out again when they come back into view. Boxes that overlap show no
+colours, so a track can be taken over unseen; then another track whose clear sightings
+keep looking like the followed person is taken for them.
 """
 from __future__ import annotations
 
@@ -286,6 +288,7 @@ class Track:
     look: np.ndarray | None = None  # colours, averaged over clear sightings
     seen_look: np.ndarray | None = None  # colours at the last clear sighting
     jump: float = 0.0  # how far those were from the average before it
+    like_n: int = 0  # clear sightings in a row that looked like the followed person
 
     def predicted(self) -> tuple[float, float, float, float]:
         cx, cy, w, h = (float(v) for v in self.kf.statePost[:4, 0])
@@ -352,6 +355,9 @@ class PersonTracker:
         self.forget_look_s = 10.0  # s after losing the target when the nearest will do
         self.acquire_hits = 5  # sightings of the first target (a false alarm rarely lasts)
         self.settle_s = 3.0  # s after the first pick when a nearer person is taken instead
+        self.verify_s = 0.5  # s the target track may go without a clear sighting like them
+        # before another track that keeps looking like them is taken for them
+        self._verified_t = 0.0  # when the target track was last seen clear and like them
         self._first_t: float | None = None
 
     def update(self, t: float, detections: list[Detection], image: np.ndarray | None = None
@@ -412,6 +418,11 @@ class PersonTracker:
 
     def _choose_target(self) -> None:
         live = {tr.id: tr for tr in self.tracks if tr.hits >= self.confirm}
+        if self.target_look is not None:
+            for c in self.tracks:
+                if c.t_seen == self._t and c.seen_look is not None:
+                    like = look_distance(self.target_look, c.seen_look) <= self.learn_look
+                    c.like_n = c.like_n + 1 if like else 0
         if self._first_t is not None and self._t - self._first_t < self.settle_s:
             # The first pick is provisional: on the floor at take-off the camera sees the
             # person in front of it cut at the top, or not at all, while a stranger further
@@ -435,6 +446,19 @@ class PersonTracker:
                     self.target_id, tr = None, None
                 elif tr.jump <= self.learn_look:
                     self.target_look = 0.9 * self.target_look + 0.1 * tr.seen_look
+                if tr is not None and d <= self.same_look:
+                    self._verified_t = self._t
+        if tr is not None and (self._unlike or self._t - self._verified_t > self.verify_s):
+            # Their box may be someone else's now: a passer-by who crossed in front took
+            # it over while the two boxes overlapped, which shows no colours (unseen7373
+            # walk 1301: the drone turned after the passer-by while the person, seen clear
+            # beside them, walked out of the picture). Whoever keeps looking like them is;
+            # sooner when this box has begun to look unlike them (unseen9292 walk 1400).
+            like = [c for i, c in live.items() if i != tr.id and i not in self._not_target
+                    and c.like_n and c.like_n + self._unlike >= self.switched_after]
+            if like:
+                tr = max(like, key=lambda c: c.like_n)
+                self.target_id, self._unlike, self._verified_t = tr.id, 0, self._t
         if tr is not None:
             self._target_last = tr.box
             self._target_t = self._t
@@ -478,6 +502,7 @@ class PersonTracker:
                                                       (c.box[1] + c.box[3]) / 2 - cy))
         self.target_id = pick.id
         self._unlike = 0
+        self._verified_t = self._t
         self._target_last = pick.box
         self._target_t = self._t
         if last is None:
