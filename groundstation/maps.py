@@ -119,7 +119,7 @@ class Person:
     speed: float
 
 
-FIELD_RES_M = 0.04  # m, the grid of ``CorridorMap.wall_distances``
+FIELD_RES_M = 0.04  # m, the grid of ``CorridorMap.wall_distance``
 
 
 @dataclass
@@ -187,7 +187,9 @@ class CorridorMap:
     def wall_distance(self, x: float, y: float) -> float:
         """Metres from (x, y) to the nearest wall of the floor as a whole, negative outside:
         where corridors and rooms meet, each is open to the others (``clearance`` counts
-        their walls there, a lower bound that puts walls across a junction's floor)."""
+        their walls there, a lower bound that puts walls across a junction's floor).
+        Bilinear in a distance field on a ``FIELD_RES_M`` grid, built once (within 3.5 cm
+        of the geometry's distance); beyond the field, ``clearance``."""
         field, x0, y0 = self._distance_field()
         fx, fy = (x - x0) / FIELD_RES_M, (y - y0) / FIELD_RES_M
         i, j = math.floor(fx), math.floor(fy)
@@ -196,24 +198,6 @@ class CorridorMap:
         tx, ty = fx - i, fy - j
         (a, b), (c, d) = field[j:j + 2, i:i + 2].tolist()
         return (a * (1 - tx) + b * tx) * (1 - ty) + (c * (1 - tx) + d * tx) * ty
-
-    def wall_distances(self, xs, ys) -> np.ndarray:
-        """``wall_distance`` at many points at once: bilinear in a distance field on a
-        ``FIELD_RES_M`` grid (within 3.5 cm of the geometry's distance); beyond the
-        field, ``clearances`` (a point there is a metre or more off the floor)."""
-        xs, ys = np.asarray(xs, float), np.asarray(ys, float)
-        field, x0, y0 = self._distance_field()
-        fx, fy = (xs - x0) / FIELD_RES_M, (ys - y0) / FIELD_RES_M
-        ny, nx = field.shape
-        i = np.clip(np.floor(fx).astype(int), 0, nx - 2)
-        j = np.clip(np.floor(fy).astype(int), 0, ny - 2)
-        tx, ty = np.clip(fx - i, 0.0, 1.0), np.clip(fy - j, 0.0, 1.0)
-        d = (field[j, i] * (1 - tx) + field[j, i + 1] * tx) * (1 - ty) + \
-            (field[j + 1, i] * (1 - tx) + field[j + 1, i + 1] * tx) * ty
-        off = (fx < 0) | (fy < 0) | (fx > nx - 1) | (fy > ny - 1)
-        if np.any(off):
-            d = np.where(off, self.clearances(xs, ys), d)
-        return d
 
     def _distance_field(self):
         """(field, x0, y0): signed metres to the floor's edge at the centres of a

@@ -265,9 +265,8 @@ def test_wall_distance_is_the_floors_own_where_corridors_meet():
     inside = m.clearances(xs, ys) > 0
     xs, ys = xs[inside][:300], ys[inside][:300]
     truth = np.hypot(xs[:, None] - edge[None, :, 0], ys[:, None] - edge[None, :, 1]).min(axis=1)
-    got = m.wall_distances(xs, ys)
+    got = np.array([m.wall_distance(x, y) for x, y in zip(xs, ys)])
     assert np.abs(got - truth).max() < 0.035
-    assert [m.wall_distance(x, y) for x, y in zip(xs[:20], ys[:20])] == pytest.approx(got[:20])
     lower = m.clearances(xs, ys)
     assert (got > lower - 0.035).all() and (got > lower + 0.3).any()  # the junction opened
     # In the junction, near both corridors' side walls, each inside the other: they say
