@@ -5,6 +5,7 @@ progress lines. A developer's aid, not part of the application (it wraps the sim
 world's and the follower's methods to look inside).
 
     MUJOCO_GL=egl python docs/experiments/trace_follow.py MAP SEED [--from S] [--multiranger]
+        [--tracks T0 T1] [--near M]
 
 MAP and SEED as `eval follow` names a walk (`--maps MAP --seed SEED --n 1`, with the
 heading feed-forward). Columns of the truth: row, range (m), bearing (deg, left of the
@@ -12,12 +13,19 @@ camera's axis), seen / hidden (the line of sight is blocked) / outside (the pict
 drone's x y, the person's x y, and (index, range, bearing, seen) of the others near.
 Columns of a step: time, state, pose, the three obstacle readings, the follower's range,
 the followed track's box (pixels; None: no track), command.
+
+--tracks T0 T1: the tracker's tracks at each frame between T0 and T1 s ("TRK" lines: id,
+``*`` for the target, hits, box, seen this frame, colour distance to the followed person,
+the last colour jump). --near M: every 0.1 s from take-off on, before the walk starts too,
+the walkers within M m of the drone ("NEAR" lines: index, distance, bearing of the drone
+from their walking direction, metres aside of their path, seconds waited for the drone).
 """
 import argparse
 import math
 
 from groundstation.control import follow as CF
 from groundstation.maps import load_map
+from groundstation.perception import people as P
 from groundstation.perception.nsidora import NSIDORA
 from groundstation.sim import dryrun
 from groundstation.sim import world as W
@@ -30,6 +38,10 @@ def main() -> None:
     p.add_argument("--from", dest="from_s", type=float, default=None,
                    help="print the follower's steps from this time on (s)")
     p.add_argument("--multiranger", action="store_true", help="fit the simulated deck")
+    p.add_argument("--tracks", nargs=2, type=float, metavar=("T0", "T1"),
+                   help="print the tracker's tracks at each frame between these times (s)")
+    p.add_argument("--near", type=float, metavar="M",
+                   help="print the walkers within M metres of the drone every 0.1 s")
     a = p.parse_args()
     truth, steps = [], []
 
@@ -65,8 +77,44 @@ def main() -> None:
                           round(c.vx, 2), round(c.vy, 2), round(c.yaw_rate)))
         return c
 
+    update = P.PersonTracker.update
+
+    def tracker_update(self, t, dets, image=None):
+        out = update(self, t, dets, image)
+        if a.tracks and a.tracks[0] <= t <= a.tracks[1]:
+            rows = []
+            for tr in self.tracks:
+                d = P.look_distance(self.target_look, tr.seen_look) \
+                    if self.target_look is not None and tr.seen_look is not None and \
+                    tr.t_seen == t else None
+                rows.append(f"#{tr.id}{'*' if tr.id == self.target_id else ''} h{tr.hits} "
+                            f"{[int(v) for v in tr.box]} seen={tr.t_seen == t} "
+                            f"d={None if d is None else round(d, 2)} jump={round(tr.jump, 2)}")
+            print(f"TRK {t:.2f} dets={len(dets)} | " + " | ".join(rows))
+        return out
+
+    advance, last_near = W.MapWorld.advance_to, [-1.0]
+
+    def advance_to(self, t):
+        advance(self, t)
+        if a.near and self.drone_xyz and t - last_near[0] >= 0.1:
+            last_near[0] = t
+            dx, dy, dz = self.drone_xyz
+            near = []
+            for k, w in enumerate(self.walkers):
+                x, y, heading, _ = w.where()
+                d = math.dist((x, y), (dx, dy))
+                if d < a.near:
+                    b = (math.degrees(math.atan2(dy - y, dx - x) - heading) + 180) % 360 - 180
+                    near.append(f"{k}: {d:.2f} m at {b:+.0f}°, aside {w.aside:+.2f} m, "
+                                f"waited {w.waited:.1f} s")
+            if near:
+                print(f"NEAR {t:.1f} z={dz:.2f} |", " | ".join(near))
+
     W.MapWorld.person_views = person_views
     CF.PersonFollower.step = follower_step
+    P.PersonTracker.update = tracker_update
+    W.MapWorld.advance_to = advance_to
     lines = []
     r = dryrun.dry_run_follow(load_map(a.map), seed=a.seed, heading_model="models/heading.pt",
                               model=NSIDORA("models/nsidora.pt"), progress=lines.append,
