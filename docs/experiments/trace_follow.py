@@ -16,7 +16,7 @@ the followed track's box (pixels; None: no track), command.
 
 --tracks T0 T1: the tracker's tracks at each frame between T0 and T1 s ("TRK" lines: id,
 ``*`` for the target, hits, box, seen this frame, colour distance to the followed person,
-the last colour jump). --near M: every 0.1 s from take-off on, before the walk starts too,
+the last colour jump). --near M: every 0.1 s from the start (the drone still on the floor),
 the walkers within M m of the drone ("NEAR" lines: index, distance, bearing of the drone
 from their walking direction, metres aside of their path, seconds waited for the drone).
 """
