@@ -204,6 +204,28 @@ def test_a_box_that_turns_unlike_them_gives_way_at_once_to_one_that_looks_like_t
     assert targets[:1] == [False] and targets[2:] == [True] * 4
 
 
+def test_a_re_pick_at_take_off_leaves_no_count_that_hands_the_target_back():
+    """At take-off a stranger far off (red, blue) is picked first and seen clear; the
+    person in front of the drone (green, yellow) rises into the picture boxed twice, so
+    their box shows no colours. They are taken for the target as the nearer; the stranger's
+    count of sightings like the first pick's colours must not hand the target back to the
+    stranger once the person's box has gone half a second unverified."""
+    red, blue, green, yellow = (30, 30, 200), (180, 60, 30), (40, 190, 40), (30, 210, 230)
+    far, near = (30, 60, 42, 100), (110, 10, 160, 150)
+    legs = (114, 80, 156, 150)  # the same person boxed a second time
+    tr = PersonTracker()
+    for k in range(8):
+        tr.update(k / 10, [Detection(far, 1.0)], _frame([(far, red, blue)]))
+    assert tr.target.box == pytest.approx(far, abs=1)
+    targets = []
+    for k in range(8, 40):
+        image = _frame([(far, red, blue), (near, green, yellow)])
+        tr.update(k / 10, [Detection(far, 1.0), Detection(near, 1.0), Detection(legs, 1.0)],
+                  image)
+        targets.append(tr.target.box[0] > 100)  # the person in front
+    assert targets[2:] == [True] * len(targets[2:])
+
+
 def test_the_tracker_gets_one_box_of_a_near_person_the_detector_boxed_twice():
     from groundstation.perception.people import PersonDetector, PersonPerception
     from groundstation.types import Frame

@@ -186,7 +186,9 @@ class PersonFollower:
                 # their shoulders, and read so a person at 2.4 m was 1.2-1.4 m.
                 # Doubted as any reading is (unseen8181 walk 1402: one loose box cut at the
                 # top read 0.84 m for 2.2; held there, the drone waited for a person
-                # walking away round a corner).
+                # walking away round a corner). It leaves ``_range_t`` where the last
+                # height reading put it: a width only ever brings the range nearer, and is
+                # too rough to restart the next reading's allowance from.
                 if tr.cut_below:
                     self.range = min(self.range, self.cfg.distance)
                 if tr.width_range_m is not None and tr.width_range_m < self.range and \

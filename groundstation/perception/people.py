@@ -430,7 +430,8 @@ class PersonTracker:
             near = max(live.values(), key=_height, default=None)
             if near is not None and near.id != self.target_id and \
                     _height(near) > 1.5 * _height(live.get(self.target_id)):
-                self.target_id, self.target_look, self._unlike = near.id, None, 0
+                self.target_id, self._unlike = near.id, 0
+                self._forget_look()
         tr = live.get(self.target_id)
         if tr is not None and tr.t_seen == self._t and tr.seen_look is not None:
             if self.target_look is None:
@@ -471,7 +472,7 @@ class PersonTracker:
             if all(c.hits < self.acquire_hits for c in live.values()):
                 return
         elif lost > self.forget_look_s:
-            self.target_look = None  # whoever they were, they are gone
+            self._forget_look()  # whoever they were, they are gone
         if self.target_look is not None:
             # The followed person again: whoever looks most like them, if anyone does.
             # Later, the light where they are may have changed: a looser match.
@@ -507,6 +508,14 @@ class PersonTracker:
         self._target_t = self._t
         if last is None:
             self._first_t = self._t
+
+    def _forget_look(self) -> None:
+        """Drop the followed person's colours, and every track's count of sightings like
+        them: a count made against colours no longer theirs would hand the target back to
+        whoever it counted (the take-off re-pick, before the new person is seen clear)."""
+        self.target_look = None
+        for tr in self.tracks:
+            tr.like_n = 0
 
     @property
     def target(self) -> Track | None:
