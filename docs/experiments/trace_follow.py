@@ -105,7 +105,7 @@ def main() -> None:
                 x, y, heading, _ = w.where()
                 d = math.dist((x, y), (dx, dy))
                 if d < a.near:
-                    b = (math.degrees(math.atan2(dy - y, dx - x) - heading) + 180) % 360 - 180
+                    b = math.degrees(math.atan2(*self._drone_relative(x, y, heading)[::-1]))
                     near.append(f"{k}: {d:.2f} m at {b:+.0f}°, aside {w.aside:+.2f} m, "
                                 f"waited {w.waited:.1f} s")
             if near:
