@@ -685,9 +685,15 @@ def cmd_dataset_heading(args) -> int:
 
     out = Path(args.out)
     if args.from_video:
+        from .perception.people import make_detector
         from .training.heading_data import from_video
-        with tqdm(unit="frame", desc="detecting and tracking", disable=args.quiet) as bar:
-            n = from_video(out, args.from_video, progress=bar.update)
+        if args.detector == "oracle":
+            raise UsageError("--detector oracle exists only in the simulator; a recording "
+                             "needs people, hog, FILE.pt or FILE.onnx")
+        detector = make_detector(args.detector)
+        with tqdm(unit="frame", desc=f"detecting ({detector.name}) and tracking",
+                  disable=args.quiet) as bar:
+            n = from_video(out, args.from_video, progress=bar.update, detector=detector)
         print(f"{out}: {n} unlabeled crops of tracked people from {args.from_video} (for the "
               f"SSL estimator; label some by writing heading_rad)")
         return 0
@@ -1443,8 +1449,11 @@ def build_parser() -> argparse.ArgumentParser:
                                "test sets that should look like flying")
     dheading.add_argument("--from-video", metavar="FILE",
                           help="instead of rendering: unlabeled per-person sequences from a "
-                               "video file or a `--record` folder (HOG detector + tracker, "
+                               "video file or a `--record` folder (detector + tracker, "
                                "5 frames/s)")
+    dheading.add_argument("--detector", default="people", metavar="people|hog|FILE.pt|FILE.onnx",
+                          help="--from-video: the person detector, as `follow --detector` "
+                               "(default people: models/people.pt)")
     dheading.set_defaults(func=cmd_dataset_heading)
     dpeople = _dataset_parser(
         dataset_sub, "people", "frames with every person's box, for the learned detector",

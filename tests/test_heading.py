@@ -265,10 +265,14 @@ def test_heading_checkpoint_errors(tmp_path):
         HeadingEstimator(wrong)
 
 
-def test_unlabeled_sequences_from_a_recording(tmp_path):
-    """A recording of a walker: the detector and tracker turn it into one actor's ordered,
-    unlabeled crops, which the loader reads and eval refuses to score."""
+@pytest.mark.parametrize("detector", ["people", "hog"])
+def test_unlabeled_sequences_from_a_recording(tmp_path, detector):
+    """A recording of a walker: the detector (the shipped one by default, as follow uses)
+    and the tracker turn it into one actor's ordered, unlabeled crops, which the loader
+    reads and eval refuses to score."""
     import cv2
+
+    from groundstation.perception.people import make_detector
 
     from groundstation.sim.world import MapWorld
     world = MapWorld(load_map(LAB), 1, people=[([(6.0, 0.0), (12.0, 0.0)], 0.6)])
@@ -283,7 +287,8 @@ def test_unlabeled_sequences_from_a_recording(tmp_path):
     finally:
         writer.release()
         world.close()
-    n = hd.from_video(tmp_path / "set", str(video), fps=5.0, min_track=4)
+    n = hd.from_video(tmp_path / "set", str(video), fps=5.0, min_track=4,
+                      detector=None if detector == "people" else make_detector(detector))
     assert n >= 6
     crops = hd.HeadingCrops(tmp_path / "set")
     assert np.isnan(crops.heading).all() and len(crops.sequences) >= 1

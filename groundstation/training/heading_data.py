@@ -283,9 +283,10 @@ class HeadingCrops:
 def from_video(out: Path, video: str, fps: float = FPS, progress=None, min_track: int = 8,
                detector=None) -> int:
     """Unlabeled per-person sequences from a recording: every 1/``fps`` s a frame, people
-    found by ``detector`` (HOG by default) and kept apart by the tracker; each track of at
-    least ``min_track`` crops becomes one actor. Returns the number of crops written."""
-    from ..perception.people import HogDetector, PersonTracker
+    found by ``detector`` (a ``perception.people`` detector; the shipped learned one by
+    default, as ``follow`` uses) and kept apart by the tracker; each track of at least
+    ``min_track`` crops becomes one actor. Returns the number of crops written."""
+    from ..perception.people import PersonTracker, make_detector
     if Path(video).is_dir():  # a flight kept by `fly/follow --record DIR`
         video = str(Path(video) / "video.avi")
     cap = cv2.VideoCapture(video)
@@ -293,7 +294,7 @@ def from_video(out: Path, video: str, fps: float = FPS, progress=None, min_track
         raise UsageError(f"{video}: OpenCV cannot open this video (missing file or codec)")
     src_fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
     step = max(1, int(round(src_fps / fps)))
-    detector = detector or HogDetector()
+    detector = detector or make_detector("people")
     tracker = PersonTracker(keep_crops=True)
     finished: list = []
     k = 0
