@@ -14,7 +14,7 @@ from groundstation.maps import Obstacle, load_map, parse_map
 from groundstation.sim import SimCrazyflie
 from groundstation.sim.camera import Artefacts, SimCamera
 from groundstation.sim.people import Appearance, Walker
-from groundstation.sim.world import DRONE_RADIUS, CameraSpec, MapWorld, wall_segments
+from groundstation.sim.world import DRONE_RADIUS, KEEP_CLEAR_M, CameraSpec, MapWorld, wall_segments
 
 # A straight corridor along x: free for y in [-1, 1], x in [-1, 11]; a box on its right side.
 BOX = {"min": [6.0, -1.0], "max": [6.6, -0.3]}
@@ -187,6 +187,50 @@ def test_people_walk_their_path_with_swinging_limbs_and_make_way():
     assert widest >= 0.5  # stepped aside...
     assert closest > DRONE_RADIUS + 0.32  # ...and kept clear of the drone (shoulders + arms)
     assert w.people_states()[0][0] > 4.2 or w.walkers[0].waited == 0  # and went on
+
+
+def test_people_keep_clear_of_the_drone_where_their_path_turns():
+    """A path that turns at the drone's spot has it behind the walker in the path's frame,
+    so the rules that look ahead along it never apply; keeping clear still does (office
+    follow walk 2005: a walker passed 0.35 m from the climbing drone, and their arm hit it)."""
+    zigzag = [[1, -0.6], [4, -0.6], [4, 0.6], [9, 0.6]]
+    w = MapWorld(corridor(people=[zigzag]), seed=0)
+    closest = math.inf
+    for k in range(1, 600):  # 12 s: the drone hovers just past the turn
+        w.collision(4.1, 0.75, 1.0)
+        w.advance_to(k * 0.02)
+        px, py, _ = w.people_states()[0]
+        closest = min(closest, math.hypot(px - 4.1, py - 0.75))
+    assert KEEP_CLEAR_M > DRONE_RADIUS + 0.32  # shoulders and arms miss the drone
+    assert closest >= KEEP_CLEAR_M  # without the rule: 0.35 m
+    w.close()
+
+
+def test_people_step_back_from_a_drone_that_comes_at_them():
+    """Someone who stopped for the drone steps back as it drifts at them (follow walks
+    office 1103 and unseen99 100: a follower backing or drifting into a person who stood)."""
+    zigzag = [[1, -0.6], [4, -0.6], [4, 0.6], [9, 0.6]]
+    w = MapWorld(corridor(people=[zigzag]), seed=0)
+    walker, drone, t, gap = w.walkers[0], [4.1, 0.75], 0.0, math.inf
+    while not (walker.waited > 0.2 and gap < 0.5) and t < 10:  # held by the drone past the turn
+        t += 0.02
+        w.collision(*drone, 1.0)
+        w.advance_to(t)
+        px, py, _ = w.people_states()[0]
+        gap = math.hypot(px - drone[0], py - drone[1])
+    held = walker.travelled
+    toward = np.array([px - drone[0], py - drone[1]]) / gap
+    closest = math.inf
+    for _ in range(75):  # 1.5 s at 0.25 m/s straight at them: 0.375 m
+        t += 0.02
+        drone = [drone[0] + 0.005 * toward[0], drone[1] + 0.005 * toward[1]]
+        w.collision(*drone, 1.0)
+        w.advance_to(t)
+        px, py, _ = w.people_states()[0]
+        closest = min(closest, math.hypot(px - drone[0], py - drone[1]))
+    assert gap < 0.5 and walker.travelled < held - 0.2  # stepped back the way they came
+    assert closest > KEEP_CLEAR_M - 0.02 > DRONE_RADIUS + 0.32  # and were never touched
+    w.close()
 
 
 def test_people_pass_each_other_side_by_side_not_through():

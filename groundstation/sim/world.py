@@ -40,6 +40,11 @@ RANGER_RAYS = np.radians(np.linspace(-13.5, 13.5, 5))  # across a Multi-ranger s
 YIELD_AHEAD, YIELD_ASIDE, STEP_ASIDE, SIDESTEP_SPEED = 3.0, 0.9, 0.55, 0.5
 WAIT_AHEAD, WAIT_ASIDE = 1.2, 0.55
 KEEP_ASIDE_NEAR = 1.5  # m: a person stays off their path while the drone is this close
+# Nobody walks or steps nearer the drone than this (centres, across the floor), whatever
+# their path does: the rules above look ahead along the path's present heading, and a path
+# that turns at the drone's spot has it behind them there (office follow walk 2005: a walker
+# passed 0.35 m from the climbing drone and their arm hit it).
+KEEP_CLEAR_M = 0.45  # shoulders and a swinging arm (0.32) and the drone (0.07), and a little
 # People pass each other as people do: someone within PASS_AHEAD ahead and PASS_ASIDE across
 # makes a walker step up to PASS_STEP off their path, away from them (keeping right when
 # face to face). Without it two walkers met in one spot and one box hid both.
@@ -326,16 +331,18 @@ class MapWorld:
                 nx, ny = w.left_of_path(w.travelled)  # where where() will put them
                 step = max(-SIDESTEP_SPEED * dt, min(SIDESTEP_SPEED * dt, target - w.aside))
                 new = w.aside + step
-                if abs(new) < abs(w.aside) or self.map.is_free(x + nx * new, y + ny * new,
-                                                               margin=0.3):
+                if (abs(new) < abs(w.aside) or self.map.is_free(x + nx * new, y + ny * new,
+                                                                margin=0.3)) and \
+                        self._keeps_clear(w, x + nx * new, y + ny * new):
                     w.aside = new
                 if t < w.wait_until:
                     pass
-                elif not (0.0 < along < WAIT_AHEAD and abs(rel) < WAIT_ASIDE):
-                    w.walk_on(w.speed * dt)
+                elif not (0.0 < along < WAIT_AHEAD and abs(rel) < WAIT_ASIDE) and \
+                        self._walk_on_clear(w, w.speed * dt):
                     w.waited = 0.0
                 else:
                     w.waited += dt
+                    self._step_back_from_drone(w, SIDESTEP_SPEED * dt)
                     if w.waited > PATIENCE_S:  # blocked for long: turn back, as people do
                         w.turn_around()
                         w.waited = 0.0
@@ -344,6 +351,41 @@ class MapWorld:
                 d.mocap_quat[mocap] = _quat_from_euler(heading)
                 for name, angle in w.joint_angles(phase).items():
                     d.qpos[joints[name]] = angle
+
+    def _keeps_clear(self, w, x: float, y: float) -> bool:
+        """Whether walker ``w`` may move to ``x``, ``y``: not nearer the drone than
+        ``KEEP_CLEAR_M``, unless that still takes them further from it."""
+        if self.drone_xyz is None:
+            return True
+        gap = math.dist((x, y), self.drone_xyz[:2])
+        return gap >= KEEP_CLEAR_M or gap >= math.dist(w.where()[:2], self.drone_xyz[:2])
+
+    def _walk_on_clear(self, w, metres: float) -> bool:
+        """Walk ``w`` on ``metres`` if that keeps them clear of the drone (``_keeps_clear``);
+        else they stay where they are (False)."""
+        travelled, aside = w.travelled, w.aside
+        w.walk_on(metres)
+        x, y = w.where()[:2]
+        w.travelled, w.aside = travelled, aside
+        if not self._keeps_clear(w, x, y):
+            return False
+        w.walk_on(metres)
+        return True
+
+    def _step_back_from_drone(self, w, metres: float) -> None:
+        """A walker the drone comes nearer than ``KEEP_CLEAR_M`` to steps back along their
+        path, if that takes them further from it (a drone backing into someone who stopped
+        for it: follow walks unseen33 201 and unseen99 100)."""
+        if self.drone_xyz is None:
+            return
+        gap = math.dist(w.where()[:2], self.drone_xyz[:2])
+        if gap >= KEEP_CLEAR_M:
+            return
+        travelled, aside = w.travelled, w.aside
+        w.walk_on(-metres)
+        x, y = w.where()[:2]
+        if math.dist((x, y), self.drone_xyz[:2]) <= gap or not self.map.is_free(x, y, margin=0.3):
+            w.travelled, w.aside = travelled, aside
 
     def _passing(self, k: int, stood, x: float, y: float, heading: float, aside: float,
                  target: float) -> float:
