@@ -132,6 +132,14 @@ class Walker:
         if self.walking_back(self.travelled) != before:
             self.aside = -self.aside
 
+    def where_after(self, metres: float) -> tuple[float, float]:
+        """Where they would stand after ``walk_on(metres)``, without moving them."""
+        travelled, aside = self.travelled, self.aside
+        self.walk_on(metres)
+        x, y = self.where()[:2]
+        self.travelled, self.aside = travelled, aside
+        return x, y
+
     def turn_around(self) -> None:
         """Walk back the way they came from where they stand."""
         if self.length > 0:

@@ -363,29 +363,22 @@ class MapWorld:
     def _walk_on_clear(self, w, metres: float) -> bool:
         """Walk ``w`` on ``metres`` if that keeps them clear of the drone (``_keeps_clear``);
         else they stay where they are (False)."""
-        travelled, aside = w.travelled, w.aside
-        w.walk_on(metres)
-        x, y = w.where()[:2]
-        w.travelled, w.aside = travelled, aside
-        if not self._keeps_clear(w, x, y):
+        if not self._keeps_clear(w, *w.where_after(metres)):
             return False
         w.walk_on(metres)
         return True
 
     def _step_back_from_drone(self, w, metres: float) -> None:
-        """A walker the drone comes nearer than ``KEEP_CLEAR_M`` to steps back along their
-        path, if that takes them further from it (a drone backing into someone who stopped
-        for it: follow walks unseen33 201 and unseen99 100)."""
+        """A walker the drone comes nearer than ``KEEP_CLEAR_M`` to steps back ``metres``
+        along their path, if that takes them further from it (a follower backing into
+        someone who had stopped for it: office follow walk 1103; missions seed 1, 0 and 32)."""
         if self.drone_xyz is None:
             return
         gap = math.dist(w.where()[:2], self.drone_xyz[:2])
-        if gap >= KEEP_CLEAR_M:
-            return
-        travelled, aside = w.travelled, w.aside
-        w.walk_on(-metres)
-        x, y = w.where()[:2]
-        if math.dist((x, y), self.drone_xyz[:2]) <= gap or not self.map.is_free(x, y, margin=0.3):
-            w.travelled, w.aside = travelled, aside
+        x, y = w.where_after(-metres)
+        if gap < KEEP_CLEAR_M and math.dist((x, y), self.drone_xyz[:2]) > gap and \
+                self.map.is_free(x, y, margin=0.3):
+            w.walk_on(-metres)
 
     def _passing(self, k: int, stood, x: float, y: float, heading: float, aside: float,
                  target: float) -> float:
