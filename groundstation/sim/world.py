@@ -375,9 +375,10 @@ class MapWorld:
         if self.drone_xyz is None:
             return
         gap = math.dist(w.where()[:2], self.drone_xyz[:2])
+        if gap >= KEEP_CLEAR_M:
+            return
         x, y = w.where_after(-metres)
-        if gap < KEEP_CLEAR_M and math.dist((x, y), self.drone_xyz[:2]) > gap and \
-                self.map.is_free(x, y, margin=0.3):
+        if math.dist((x, y), self.drone_xyz[:2]) > gap and self.map.is_free(x, y, margin=0.3):
             w.walk_on(-metres)
 
     def _passing(self, k: int, stood, x: float, y: float, heading: float, aside: float,
