@@ -189,29 +189,32 @@ def test_people_walk_their_path_with_swinging_limbs_and_make_way():
     assert w.people_states()[0][0] > 4.2 or w.walkers[0].waited == 0  # and went on
 
 
+# A walker's path that turns where the drone hovers, just past the turn.
+ZIGZAG, PAST_THE_TURN = [[1, -0.6], [4, -0.6], [4, 0.6], [9, 0.6]], (4.1, 0.75)
+
+
 def test_people_keep_clear_of_the_drone_where_their_path_turns():
     """A path that turns at the drone's spot has it behind the walker in the path's frame,
     so the rules that look ahead along it never apply; keeping clear still does (office
     follow walk 2005: a walker passed 0.35 m from the climbing drone, and their arm hit it)."""
-    zigzag = [[1, -0.6], [4, -0.6], [4, 0.6], [9, 0.6]]
-    w = MapWorld(corridor(people=[zigzag]), seed=0)
+    w = MapWorld(corridor(people=[ZIGZAG]), seed=0)
     closest = math.inf
-    for k in range(1, 600):  # 12 s: the drone hovers just past the turn
-        w.collision(4.1, 0.75, 1.0)
+    for k in range(1, 600):  # 12 s
+        w.collision(*PAST_THE_TURN, 1.0)
         w.advance_to(k * 0.02)
         px, py, _ = w.people_states()[0]
-        closest = min(closest, math.hypot(px - 4.1, py - 0.75))
+        closest = min(closest, math.dist((px, py), PAST_THE_TURN))
     assert KEEP_CLEAR_M > DRONE_RADIUS + 0.32  # shoulders and arms miss the drone
     assert closest >= KEEP_CLEAR_M  # without the rule: 0.35 m
     w.close()
 
 
 def test_people_step_back_from_a_drone_that_comes_at_them():
-    """Someone who stopped for the drone steps back as it drifts at them (follow walks
-    office 1103 and unseen99 100: a follower backing or drifting into a person who stood)."""
-    zigzag = [[1, -0.6], [4, -0.6], [4, 0.6], [9, 0.6]]
-    w = MapWorld(corridor(people=[zigzag]), seed=0)
-    walker, drone, t, gap = w.walkers[0], [4.1, 0.75], 0.0, math.inf
+    """Someone who stopped for the drone steps back as it drifts at them (office follow
+    walk 1103, missions 0 and 32 of seed 1: a drone backing or drifting into a person who
+    stood)."""
+    w = MapWorld(corridor(people=[ZIGZAG]), seed=0)
+    walker, drone, t, gap = w.walkers[0], list(PAST_THE_TURN), 0.0, math.inf
     while not (walker.waited > 0.2 and gap < 0.5) and t < 10:  # held by the drone past the turn
         t += 0.02
         w.collision(*drone, 1.0)
