@@ -81,6 +81,12 @@ def progress_line(t: float, cmd: Command, route: Route, d: WindowDistances | Non
     leg = route.legs[p.leg]
     seen = (f"L {_fmt_m(d.left)} C {_fmt_m(d.centre)} R {_fmt_m(d.right)} m ({source})"
             if d else f"no view ({source})")
+    acted = cmd.acted_on
+    if d and acted and any(abs(a - b) >= 0.05 for a, b in zip(acted.as_tuple(), d.as_tuple())):
+        # Read 2 m ahead and stopped: a remembered person, a box on the map or the closing
+        # memory is nearer there, and the line says so rather than look wrong.
+        seen += (f"  acting on L {_fmt_m(acted.left)} C {_fmt_m(acted.centre)} "
+                 f"R {_fmt_m(acted.right)} m")
     battery = f"{vbat:.2f} V" if vbat is not None else "battery ?"
     return (f"{t:6.1f} s  leg {p.leg + 1}/{len(route.legs)} {leg.start.id} → {leg.end.id}  "
             f"{max(p.left_on_leg, 0):4.1f} m of leg, {p.left_total:5.1f} m to go  {seen}  "

@@ -647,6 +647,22 @@ def test_the_maps_own_boxes_are_put_into_the_readings():
     assert low.ranges(pose(2.0, 0.0)) == (math.inf, math.inf, math.inf)
 
 
+def test_the_progress_line_names_what_the_drone_acted_on_where_it_was_not_what_it_read():
+    from groundstation.control.map_obstacles import MapObstacles
+    from groundstation.mission import progress_line
+    m = _hall_with(((3.0, -0.9), (3.5, -0.3)), 1.4)  # a cabinet at the right wall
+    route = plan(m, "b", "a")
+    ctrl = FlightController(route, known=MapObstacles(m, 1.0))
+    read = seen(3, 3, 3)
+    cmd = ctrl.step(pose(2.0, 0.0), read, 0.0)
+    assert cmd.acted_on.right < 1.1 and cmd.acted_on.left == 3.0  # the box put in
+    line = progress_line(1.0, cmd, route, read, 4.0, "oracle")
+    assert "L  3.0 C  3.0 R  3.0 m (oracle)  acting on L  3.0 C  1.0 R  1.0 m  decision" in line
+    # Facing away from the box the readings are what decided: said once.
+    cmd = ctrl.step(pose(2.0, 0.0, yaw=180.0), read, 0.1)
+    assert "acting on" not in progress_line(1.1, cmd, route, read, 4.0, "oracle")
+
+
 def test_no_velocity_closes_on_a_map_box_beside_the_drone_out_of_view():
     from groundstation.control.map_obstacles import MapObstacles
     m = _hall_with(((3.0, -0.9), (3.5, -0.3)), 1.4)  # a cabinet at the right wall

@@ -72,6 +72,9 @@ class Command:
     decision: Decision
     offset: float  # m, the lateral offset held from the leg's centre line
     arrived: bool
+    # What the arbiter decided on: the readings with the people memory, the map's own
+    # obstacles and the closing memory put in (None: no fresh view).
+    acted_on: WindowDistances | None = None
 
 
 class FlightController:
@@ -229,7 +232,7 @@ class FlightController:
             # the estimate 0.6 m short of the corner, the new leg's line pulled the drone into
             # the end wall it was facing, 0.47 m off).
             vx = min(vx, 0.0)
-        return Command(vx, vy, yaw_rate, prog, decision, self.offset, arrived)
+        return Command(vx, vy, yaw_rate, prog, decision, self.offset, arrived, distances)
 
     def _arrived(self, prog: Progress, pose: Pose, now: float) -> bool:
         """At the goal: within ``arrive_m`` of it and settled (landing from 0.35 m/s, as an
