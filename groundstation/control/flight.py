@@ -73,7 +73,7 @@ class Command:
     offset: float  # m, the lateral offset held from the leg's centre line
     arrived: bool
     # What the arbiter decided on: the readings with the people memory, the map's own
-    # obstacles and the closing memory put in (None: no fresh view).
+    # obstacles and the closing memory put in (None: no readings yet).
     acted_on: WindowDistances | None = None
 
 
