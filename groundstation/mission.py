@@ -93,9 +93,28 @@ def progress_line(t: float, cmd: Command, route: Route, d: WindowDistances | Non
             f"{cmd.decision.zone:<8} {battery}")
 
 
+_held: list[int] = []  # SIGTERMs held for the next flight (``hold_sigterm_between_flights``)
+_holding = False
+
+
+def _hold(signum, _frame) -> None:
+    _held.append(signum)
+
+
+def hold_sigterm_between_flights() -> None:
+    """For a process that flies one flight after another (an evaluation's worker): a SIGTERM
+    that comes between flights, or while one is being set up, is held instead of killing the
+    process, and the next flight takes it as soon as its own handlers are in place (it does
+    not take off). Killed at once, such a process left a recording half-written."""
+    global _holding
+    _holding = True
+    signal.signal(signal.SIGTERM, _hold)
+
+
 @contextlib.contextmanager
 def land_on_signals(supervisor: Supervisor, drone: Drone):
-    """SIGINT: land (a second one: emergency stop, now). SIGTERM: land. Restored on exit."""
+    """SIGINT: land (a second one: emergency stop, now). SIGTERM: land. Restored on exit
+    (to holding, in a process that holds SIGTERM between flights)."""
     loop = asyncio.get_running_loop()
 
     def on_sigint():
@@ -110,11 +129,16 @@ def land_on_signals(supervisor: Supervisor, drone: Drone):
             installed.append(sig)
         except (NotImplementedError, RuntimeError, ValueError):
             pass  # not the main thread (tests), or no signals on this platform
+    if signal.SIGTERM in installed and _held:
+        _held.clear()
+        supervisor.terminate()
     try:
         yield
     finally:
         for sig in installed:
-            loop.remove_signal_handler(sig)
+            loop.remove_signal_handler(sig)  # back to the default, which kills
+        if _holding and signal.SIGTERM in installed:
+            signal.signal(signal.SIGTERM, _hold)
 
 
 async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleModel,
@@ -223,6 +247,7 @@ async def airborne(drone: Drone, uri: str, camera: FrameSource, model: ObstacleM
                                progress=progress)
             for name, factory in extra_tasks:
                 tasks.append(asyncio.create_task(factory(), name=name))
+            _raise_if_signalled(sup, "before takeoff: the drone stayed on the ground")
             await drone.arm()
             progress(f"taking off to {m.cruise_height:.1f} m")
             t_takeoff = loop.time()
@@ -242,7 +267,8 @@ async def airborne(drone: Drone, uri: str, camera: FrameSource, model: ObstacleM
             try:
                 report = await landed(result, loop.time() - t_takeoff)
             finally:
-                _raise_if_signalled(sup, drone)
+                _raise_if_signalled(sup, f"during the final landing: landed at "
+                                    f"{_where(drone)}")
             return report
         except BaseException as exc:
             for task in tasks:
@@ -404,13 +430,13 @@ async def _reconnect_and_land(trip, drone, uri, sup, progress, connect_timeout, 
             f"stopped the motors near {pos}")
 
 
-def _raise_if_signalled(sup: Supervisor, drone: Drone) -> None:
-    """A Ctrl-C or SIGTERM that came while the flight's own last landing was under way: the
-    drone landed, and whoever sent it (a user, an evaluation) still means it."""
+def _raise_if_signalled(sup: Supervisor, when: str) -> None:
+    """A Ctrl-C or SIGTERM that came where the safety checks of the flight's body do not
+    answer it (before takeoff, during the final landing): whoever sent it (a user, an
+    evaluation) still means it."""
     if sup.interrupts or sup.terminated:
         what = "terminated (SIGTERM)" if sup.terminated else "interrupted (Ctrl-C)"
-        raise InterruptedFlight(f"{what} during the final landing: landed at {_where(drone)}",
-                                143 if sup.terminated else 130)
+        raise InterruptedFlight(f"{what} {when}", 143 if sup.terminated else 130)
 
 
 def _where(drone: Drone) -> str:

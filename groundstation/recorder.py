@@ -96,8 +96,7 @@ class FlightRecorder:
         f = new_folder(self.folder, "one per flight")
         try:
             f.mkdir(parents=True, exist_ok=True)
-            # First, so that a folder always says what it is: an evaluation's worker killed
-            # while opening the streams left one with no info.json (eval missions' SIGTERM test).
+            # First, so that a folder always says what it is.
             self._write_info()
             for name, fields in STREAMS.items():
                 if name == "people" and not self.info.get("people"):
@@ -115,12 +114,7 @@ class FlightRecorder:
         return self.open()
 
     def __exit__(self, kind, exc, tb) -> None:
-        if exc is None:
-            self.finish("landed")
-        elif isinstance(exc, (InterruptedFlight, KeyboardInterrupt)):
-            self.finish("interrupted", exc)
-        else:
-            self.finish("failed", exc)
+        self.finish(outcome_of(exc), exc)
 
     def start(self, camera, telemetry, distances=None, setpoints=None, tracks=None, *,
               progress: Callable[[str], None] = print) -> None:
@@ -290,6 +284,13 @@ class FlightRecorder:
             with contextlib.suppress(Exception):
                 fh.close()
         self._files, self._writers = {}, {}
+
+
+def outcome_of(error: BaseException | None) -> str:
+    """A flight's outcome in info.json, from how it ended."""
+    if error is None:
+        return "landed"
+    return "interrupted" if isinstance(error, (InterruptedFlight, KeyboardInterrupt)) else "failed"
 
 
 def new_folder(folder, why: str) -> Path:

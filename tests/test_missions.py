@@ -271,7 +271,9 @@ def test_sigterm_to_a_run_with_workers_lands_them_and_leaves_no_orphans(tmp_path
     assert "terminated (SIGTERM)" in err or "stopped by SIGTERM" in err, err
     assert not orphans, f"workers {orphans} outlived the run"
     # The flights in progress landed on the signal ("interrupted"); no mission already
-    # handed to a worker's queue was flown to its end after it.
+    # handed to a worker's queue was flown to its end after it; and every recording says how
+    # its flight ended (a worker killed by the signal between two flights, or while one was
+    # being set up, left one with no outcome, or no info.json at all).
     outcomes = {}
     for folder in rec.iterdir():
         info = json.loads((folder / "info.json").read_text())
@@ -280,3 +282,4 @@ def test_sigterm_to_a_run_with_workers_lands_them_and_leaves_no_orphans(tmp_path
             ended = datetime.fromisoformat(info["ended"])
             assert ended <= signalled + timedelta(seconds=1), (folder.name, info)
     assert "interrupted" in outcomes.values(), outcomes
+    assert None not in outcomes.values(), outcomes

@@ -269,3 +269,53 @@ def test_a_signal_during_the_final_landing_still_ends_the_run(lockstep, signal_n
     (error, airborne_after), sim = lockstep(flight, world=world, start=(*m.start.xy, 0.0, 0.0))
     assert error.exit_code == code and "during the final landing: landed at" in str(error)
     assert landed_calls == ["arrived"] and not airborne_after and sim.body.z < 0.05
+
+
+def test_a_sigterm_held_between_flights_keeps_the_next_flight_on_the_ground(lockstep,
+                                                                           monkeypatch):
+    """An evaluation's worker holds a SIGTERM that comes between flights (killed there, it
+    left a recording half-written); the next flight takes it before takeoff, and the one
+    after it flies (the hold is put back, not the default that kills)."""
+    from groundstation import mission
+    from groundstation.drone import Drone
+    from groundstation.errors import InterruptedFlight
+    from groundstation.perception import OracleDistances
+    from groundstation.sim.camera import SimCamera
+    from groundstation.sim.world import MapWorld
+
+    m = load_map("maps/lab.yaml")
+    world = MapWorld(m, seed=1)
+    world.drone_starts_at(*m.start.xy)
+    bodies = []
+
+    async def body(distances, tasks, sup, t_takeoff):
+        bodies.append(t_takeoff)
+        return "arrived"
+
+    async def landed(result, flight_s):
+        return result
+
+    async def flight(uri, sim):
+        drone = Drone()
+        try:
+            return await mission.airborne(drone, uri, SimCamera(world, sim), OracleDistances(),
+                                          m, (*m.start.xy, 0.0), "start", body, landed,
+                                          progress=lambda s: None)
+        except InterruptedFlight as exc:
+            return exc
+
+    previous = signal.getsignal(signal.SIGTERM)
+    monkeypatch.setattr(mission, "_held", [])
+    try:
+        mission.hold_sigterm_between_flights()
+        os.kill(os.getpid(), signal.SIGTERM)  # held: this process lives on
+        first, sim1 = lockstep(flight, world=world, start=(*m.start.xy, 0.0, 0.0))
+        assert signal.getsignal(signal.SIGTERM) == mission._hold  # held again, not SIG_DFL
+        second, _ = lockstep(flight, world=world, start=(*m.start.xy, 0.0, 0.0))
+    finally:
+        monkeypatch.setattr(mission, "_holding", False)
+        signal.signal(signal.SIGTERM, previous)
+    assert isinstance(first, InterruptedFlight) and first.exit_code == 143
+    assert str(first) == "terminated (SIGTERM) before takeoff: the drone stayed on the ground"
+    assert sim1.body.z < 0.01
+    assert second == "arrived" and len(bodies) == 1

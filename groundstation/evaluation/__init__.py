@@ -23,7 +23,9 @@ def fly_all(fly: Callable, items: Iterable, jobs: int, init: Callable, initargs:
     With workers: Ctrl-C in a terminal reaches them by itself (the whole process group gets
     it); a SIGTERM sent to this process alone (``kill PID``) is passed on to them, so that
     their flights land and they end instead of flying on as orphans. Either way the items
-    already handed to a worker but not begun are skipped (``_STOP``)."""
+    already handed to a worker but not begun are skipped (``_STOP``). A worker holds a
+    SIGTERM that comes between its flights, or while one is being set up, for its next
+    flight, which takes it without taking off (``mission.hold_sigterm_between_flights``)."""
     if jobs <= 1:
         init(*initargs)
         for item in items:
@@ -38,7 +40,7 @@ def fly_all(fly: Callable, items: Iterable, jobs: int, init: Callable, initargs:
             for outcome in pool.map(functools.partial(_unless_stopped, fly), items):
                 on_done(outcome)
         except concurrent.futures.process.BrokenProcessPool:
-            if stopped:  # a worker between two flights: SIGTERM ended it at once
+            if stopped:  # a worker that died of the signal all the same
                 raise InterruptedFlight("stopped by SIGTERM; the flights in progress landed",
                                         exit_code=143) from None
             raise
@@ -52,7 +54,9 @@ _STOP = None  # in a worker: the run's stop event
 
 def _start_worker(stop, init: Callable, *initargs) -> None:
     global _STOP
+    from ..mission import hold_sigterm_between_flights
     _STOP = stop
+    hold_sigterm_between_flights()
     init(*initargs)
 
 

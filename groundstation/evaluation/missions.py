@@ -129,6 +129,7 @@ def fly(mission: Mission, model=None, record: str | None = None) -> Outcome:
     from ..errors import MissionTimeoutError
     from ..maps import Obstacle, load_map
     from ..planner import plan
+    from ..recorder import outcome_of
     from ..sim.dryrun import dry_run
 
     m = load_map(mission.map)
@@ -140,16 +141,21 @@ def fly(mission: Mission, model=None, record: str | None = None) -> Outcome:
         rec = FlightRecorder(Path(record) / f"mission-{mission.index + 1:03d}", {
             "kind": "mission", "map": mission.map, "route": [p.id for p in route.places],
             "dry_run": True, "seed": mission.world_seed, "mission": asdict(mission)}).open()
-    r = dry_run(m, route, seed=mission.world_seed, model=model if model is not None else _MODEL,
-                obstacles=[Obstacle((o[0], o[1]), (o[2], o[3]), o[4]) for o in mission.obstacles],
-                people=[(tuple(map(tuple, p)), s) for p, s in mission.people] +
-                [(q.path, q.speed) for q in m.people if mission.map_people],
-                progress=rec.tee(log.append) if rec else log.append, limit_s=mission.limit_s,
-                config=_CONFIG or FlightConfig(), recorder=rec, **_KIT)
+    try:
+        r = dry_run(m, route, seed=mission.world_seed,
+                    model=model if model is not None else _MODEL,
+                    obstacles=[Obstacle((o[0], o[1]), (o[2], o[3]), o[4])
+                               for o in mission.obstacles],
+                    people=[(tuple(map(tuple, p)), s) for p, s in mission.people] +
+                    [(q.path, q.speed) for q in m.people if mission.map_people],
+                    progress=rec.tee(log.append) if rec else log.append, limit_s=mission.limit_s,
+                    config=_CONFIG or FlightConfig(), recorder=rec, **_KIT)
+    except BaseException as exc:
+        if rec is not None:
+            rec.finish(outcome_of(exc), exc)
+        raise
     if rec is not None:
-        from ..errors import InterruptedFlight
-        rec.finish("landed" if r.error is None else "interrupted"
-                   if isinstance(r.error, InterruptedFlight) else "failed", r.error)
+        rec.finish(outcome_of(r.error), r.error)
     stop_if_interrupted(r.error)
     path = sum(math.dist(a[1:], b[1:]) for a, b in zip(r.trajectory, r.trajectory[1:]))
     if r.crashed:
