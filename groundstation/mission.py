@@ -19,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import os
 import signal
 import sys
 import time
@@ -98,6 +99,9 @@ _holding = False
 
 
 def _hold(signum, _frame) -> None:
+    if _held:  # a second one: whoever sends it wants the process gone now
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
     _held.append(signum)
 
 
@@ -105,7 +109,8 @@ def hold_sigterm_between_flights() -> None:
     """For a process that flies one flight after another (an evaluation's worker): a SIGTERM
     that comes between flights, or while one is being set up, is held instead of killing the
     process, and the next flight takes it as soon as its own handlers are in place (it does
-    not take off). Killed at once, such a process left a recording half-written."""
+    not take off); a second one ends the process at once. Killed by the first, such a process
+    left a recording half-written."""
     global _holding
     _holding = True
     signal.signal(signal.SIGTERM, _hold)

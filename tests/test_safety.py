@@ -319,3 +319,19 @@ def test_a_sigterm_held_between_flights_keeps_the_next_flight_on_the_ground(lock
     assert str(first) == "terminated (SIGTERM) before takeoff: the drone stayed on the ground"
     assert sim1.body.z < 0.01
     assert second == "arrived" and len(bodies) == 1
+
+
+def test_a_second_sigterm_ends_a_process_that_holds_them_at_once():
+    """Held for the next flight, a SIGTERM cannot make a worker stuck between flights
+    unkillable: the second one ends it."""
+    code = ("import os, signal, time\n"
+            "from groundstation.mission import hold_sigterm_between_flights\n"
+            "hold_sigterm_between_flights()\n"
+            "os.kill(os.getpid(), signal.SIGTERM)\n"
+            "print('held', flush=True)\n"
+            "os.kill(os.getpid(), signal.SIGTERM)\n"
+            "time.sleep(30)\n"
+            "print('still alive', flush=True)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == -signal.SIGTERM, out
+    assert out.stdout == "held\n", out
