@@ -306,6 +306,7 @@ def test_a_sigterm_held_between_flights_keeps_the_next_flight_on_the_ground(lock
 
     previous = signal.getsignal(signal.SIGTERM)
     monkeypatch.setattr(mission, "_held", [])
+    monkeypatch.setattr(mission, "_holding", False)  # as it was, at teardown
     try:
         mission.hold_sigterm_between_flights()
         os.kill(os.getpid(), signal.SIGTERM)  # held: this process lives on
@@ -313,7 +314,6 @@ def test_a_sigterm_held_between_flights_keeps_the_next_flight_on_the_ground(lock
         assert signal.getsignal(signal.SIGTERM) == mission._hold  # held again, not SIG_DFL
         second, _ = lockstep(flight, world=world, start=(*m.start.xy, 0.0, 0.0))
     finally:
-        monkeypatch.setattr(mission, "_holding", False)
         signal.signal(signal.SIGTERM, previous)
     assert isinstance(first, InterruptedFlight) and first.exit_code == 143
     assert str(first) == "terminated (SIGTERM) before takeoff: the drone stayed on the ground"
