@@ -309,7 +309,11 @@ def test_a_sigterm_held_between_flights_keeps_the_next_flight_on_the_ground(lock
     monkeypatch.setattr(mission, "_holding", False)  # as it was, at teardown
     try:
         mission.hold_sigterm_between_flights()
-        os.kill(os.getpid(), signal.SIGTERM)  # held: this process lives on
+        assert signal.getsignal(signal.SIGTERM) == mission._hold
+        # The handler, as the signal calls it. A real SIGTERM to the test process itself can
+        # land on a signal stack that OpenVINO freed (docs/NOTES.md, forty-ninth session);
+        # the workers' real ones are test_sigterm_to_a_run_with_workers…'s.
+        mission._hold(signal.SIGTERM, None)
         first, sim1 = lockstep(flight, world=world, start=(*m.start.xy, 0.0, 0.0))
         assert signal.getsignal(signal.SIGTERM) == mission._hold  # held again, not SIG_DFL
         second, _ = lockstep(flight, world=world, start=(*m.start.xy, 0.0, 0.0))
