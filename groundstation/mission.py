@@ -95,7 +95,6 @@ def progress_line(t: float, cmd: Command, route: Route, d: WindowDistances | Non
 
 
 _held: list[int] = []  # SIGTERMs held for the next flight (``hold_sigterm_between_flights``)
-_holding = False
 
 
 def _hold(signum, _frame) -> None:
@@ -111,8 +110,6 @@ def hold_sigterm_between_flights() -> None:
     process, and the next flight takes it as soon as its own handlers are in place (it does
     not take off); a second one ends the process at once. Killed by the first, such a process
     left a recording half-written."""
-    global _holding
-    _holding = True
     signal.signal(signal.SIGTERM, _hold)
 
 
@@ -127,6 +124,7 @@ def land_on_signals(supervisor: Supervisor, drone: Drone):
         if supervisor.interrupts >= 2:
             loop.create_task(drone.emergency_stop())
 
+    holding = signal.getsignal(signal.SIGTERM) is _hold
     installed = []
     for sig, handler in ((signal.SIGINT, on_sigint), (signal.SIGTERM, supervisor.terminate)):
         try:
@@ -142,7 +140,7 @@ def land_on_signals(supervisor: Supervisor, drone: Drone):
     finally:
         for sig in installed:
             loop.remove_signal_handler(sig)  # back to the default, which kills
-        if _holding and signal.SIGTERM in installed:
+        if holding and signal.SIGTERM in installed:
             signal.signal(signal.SIGTERM, _hold)
 
 

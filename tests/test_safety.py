@@ -306,7 +306,6 @@ def test_a_sigterm_held_between_flights_keeps_the_next_flight_on_the_ground(lock
 
     previous = signal.getsignal(signal.SIGTERM)
     monkeypatch.setattr(mission, "_held", [])
-    monkeypatch.setattr(mission, "_holding", False)  # as it was, at teardown
     try:
         mission.hold_sigterm_between_flights()
         assert signal.getsignal(signal.SIGTERM) == mission._hold
