@@ -1485,6 +1485,12 @@ def build_parser() -> argparse.ArgumentParser:
     tdepth.add_argument("--model", choices=["nsidora", "two-stream"], default="nsidora",
                         help="nsidora (default) or the two-stream regression baseline "
                              "(frame + optical flow)")
+    tdepth.add_argument("--column-weight", type=_number(0.0, 100.0), default=0.0,
+                        metavar="W",
+                        help="also teach a column head (NSIDOR-Net only, training only) each "
+                             "of the 8 feature-map columns' own distance, its ordinal loss "
+                             "weighted W beside the windows' (0, the default: off; needs a "
+                             "set with col0…col7)")
     tdepth.add_argument("--workers", type=int, default=1, help="data loader processes (1)")
     tdepth.add_argument("--bf16", action="store_true",
                         help="bfloat16 autocast (weights stay fp32): ~25 %% faster on CPUs "

@@ -14,6 +14,7 @@ from groundstation.perception import checkpoint
 from groundstation.perception.discretization import Discretization
 from groundstation.perception.nsidora import (NSIDORA, WINDOWS, CoralBlock, NSIDORNet,
                                               TwoStreamNet, ordinal_loss)
+from groundstation.perception.windows import windows_of
 from groundstation.sim.world import MapWorld
 from groundstation.training.depth_data import DepthFrames, generate
 from groundstation.training.depth_metrics import evaluate_predictions
@@ -88,6 +89,22 @@ def test_nsidor_net_shapes_and_windows():
     assert loss.item() > 0
 
 
+def test_the_column_head_reads_each_feature_map_column_and_leaves_the_flights_graph_alone():
+    torch.manual_seed(0)
+    net = NSIDORNet(15, columns=True).eval()
+    x = torch.rand(2, 3, 160, 256)
+    with torch.no_grad():
+        windows, columns = net(x, columns=True)
+        assert torch.equal(windows, net(x))  # the flight's forward(x) is the paper's
+        assert columns.shape == (2, 8, 14)
+        a = net.features(x)
+        a[:, :, :, 6] += 1.0  # change feature-map column 6 alone
+        strips = net.column_head(a.permute(0, 3, 1, 2).flatten(2))
+    moved = (strips - columns).abs().amax(dim=(0, 2))
+    assert moved[6] > 0 and torch.all(moved[[0, 1, 2, 3, 4, 5, 7]] == 0)
+    assert NSIDORNet(15).column_head is None  # off unless asked for: shipped shapes unchanged
+
+
 def test_coral_head_is_rank_consistent():
     head = CoralBlock(10, 14)
     with torch.no_grad():
@@ -130,6 +147,9 @@ def test_labels_are_the_world_geometry_at_each_frame(tiny_set):
         w = worlds.setdefault(r.world_seed, MapWorld(lab, r.world_seed, people=[]))
         want = w.window_distances(r.x, r.y, r.z, r.yaw)
         assert [r.left, r.centre, r.right] == pytest.approx(want, abs=2e-3)
+        cols = w.column_distances(r.x, r.y, r.z, r.yaw)
+        assert list(r.columns) == pytest.approx(list(np.minimum(cols, 99)), abs=5e-3)
+        assert windows_of(cols) == pytest.approx(want)  # windows: minima over columns
         assert frames.image(i * 6).shape == (160, 256, 3)
     by_flight = {}
     for r in frames.rows:
@@ -212,7 +232,8 @@ def test_augmentation_mirrors_the_labels_and_repeats_for_a_seed(tiny_set):
     mirrored = 0
     for i, (x, y) in enumerate(firsts):
         x0, y0 = plain[i]
-        if torch.equal(y, y0.flip(0)) and not torch.equal(y, y0):
+        swapped = torch.cat([y0[:3].flip(0), y0[3:].flip(0)])  # windows, then columns
+        if torch.equal(y, swapped) and not torch.equal(y, y0):
             mirrored += 1  # left and right swapped with the picture
             assert np.corrcoef(x.flip(2).flatten(), x0.flatten())[0, 1] > 0.9
         else:
@@ -226,7 +247,7 @@ def test_augmentation_mirrors_the_labels_and_repeats_for_a_seed(tiny_set):
 def _args(data, out, **kw):
     base = dict(data=[str(data)], out=str(out), discretization="nsid", head="ordinal",
                 model="nsidora", epochs=1, batch=8, lr=2e-3, seed=0, workers=0, bf16=False,
-                max_steps=0, resume=False, quiet=True, init=None)
+                max_steps=0, resume=False, quiet=True, init=None, column_weight=0.0)
     base.update(kw)
     return SimpleNamespace(**base)
 
@@ -248,6 +269,33 @@ def test_a_tiny_training_run_lowers_the_loss_and_keeps_a_loadable_checkpoint(tin
     # Resume: the state file continues the run where it stopped.
     resumed = train(_args(tiny_set, out, epochs=5, resume=True))
     assert resumed["epoch"] == 5
+
+
+def test_the_column_head_trains_beside_the_windows_and_needs_column_labels(tiny_set, tmp_path):
+    from groundstation.errors import UsageError
+    from groundstation.training.train_depth import train
+    torch.manual_seed(0)
+    out = tmp_path / "cols.pt"
+    train(_args(tiny_set, out, epochs=4, column_weight=1.0))
+    history = __import__("json").loads(torch.load(str(out) + ".state",
+                                                  weights_only=True)["history"])
+    losses = [h["train_loss"] for h in history]
+    assert min(losses[1:]) < losses[0]
+    model, ck = checkpoint.load(out)
+    assert ck["config"]["columns"] is True and model.column_head is not None
+    d = NSIDORA(out)(Frame(2.0, DepthFrames(tiny_set).image(0), 1, "test"))
+    assert d.t == 2.0 and all(0.0 <= v <= 10.0 for v in d.as_tuple())
+    old = tmp_path / "old-set"  # a set written before the columns: no col0…col7
+    old.mkdir()
+    (old / "frames").symlink_to(tiny_set / "frames")
+    with (tiny_set / "labels.csv").open() as src, (old / "labels.csv").open("w") as dst:
+        for line in src:
+            dst.write(",".join(line.rstrip("\n").split(",")[:13]) + "\n")
+    assert np.isnan(DepthFrames(old).columns).all()
+    with pytest.raises(UsageError, match="per-column labels"):
+        train(_args(old, tmp_path / "x.pt", column_weight=1.0))
+    with pytest.raises(UsageError, match="two-stream model has none"):
+        train(_args(tiny_set, tmp_path / "y.pt", model="two-stream", column_weight=1.0))
 
 
 def test_fine_tuning_starts_from_the_given_weights_and_refuses_another_model(tiny_set, tmp_path):

@@ -124,6 +124,8 @@ def test_window_labels_agree_with_an_independent_ray_caster(pose):
     n = len(dist)
     want = (dist[:n // 2].min(), dist[n // 4:3 * n // 4].min(), dist[n // 2:].min())
     assert got == pytest.approx(want, abs=0.005)
+    columns = w.column_distances(x, y, 1.0, yaw)  # eighths of the picture, left to right
+    assert columns == pytest.approx(dist.reshape(8, -1).min(axis=1), abs=0.005)
 
 
 def test_box_in_view_shows_where_the_labels_say():

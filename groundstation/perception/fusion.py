@@ -21,7 +21,7 @@ from ..channels import Latest
 from ..types import Ranges, WindowDistances
 from . import ObstacleModel
 from .heading import box_bearing
-from .nsidora import WINDOWS
+from .windows import WINDOWS
 from .people import PersonDetector, range_from_box, range_from_width
 
 # The network's windows as fractions of the picture's width (left, centre, right halves).

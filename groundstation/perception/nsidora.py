@@ -5,6 +5,10 @@ is cut along its width into three overlapping 128×5×4 windows (columns 0–3, 
 centre, right); each window has its own ordinal block — K−1 binary classifiers, sigmoid —
 giving P(y ≥ D_k). ``head="coral"`` is our variant: one weight vector per window with K−1
 ordered biases (CORAL), so the probabilities fall with k and predictions are consistent.
+``columns=True`` adds, for training only, our auxiliary column head: one ordinal block shared
+by the 8 feature-map columns (128×5×1 each), taught each column's own distance. Three scalars
+a frame say little about where in a window the near thing is; eight say more. The flight's
+graph (``forward(x)``) is the paper's either way.
 
 Two-stream (Kouris & Bouganis, IROS 2018, as we build it): an appearance stream (ResNet-8 on
 the current frame) and a motion stream (ResNet-8 on the dense optical flow from the previous
@@ -25,9 +29,9 @@ from torch.nn import functional as F
 
 from . import ObstacleModel
 from .discretization import Discretization
+from .windows import WINDOWS
 
 INPUT_HW = (160, 256)
-WINDOWS = ((0, 4), (2, 6), (4, 8))  # feature-map columns of the left, centre, right windows
 
 
 class ResidualBlock(nn.Module):
@@ -90,7 +94,7 @@ class CoralBlock(nn.Module):
 
 
 class NSIDORNet(nn.Module):
-    def __init__(self, K: int = 15, head: str = "ordinal"):
+    def __init__(self, K: int = 15, head: str = "ordinal", columns: bool = False):
         super().__init__()
         if head not in ("ordinal", "coral"):
             raise ValueError("head must be ordinal or coral")
@@ -98,12 +102,18 @@ class NSIDORNet(nn.Module):
         self.features = ResNet8(3)
         block = OrdinalBlock if head == "ordinal" else CoralBlock
         self.heads = nn.ModuleList(block(128 * 5 * 4, K - 1) for _ in WINDOWS)
+        self.column_head = OrdinalBlock(128 * 5, K - 1) if columns else None
 
-    def forward(self, x):
-        """x: B×3×160×256 in [0, 1] → logits B×3×(K−1) (windows left, centre, right)."""
+    def forward(self, x, columns: bool = False):
+        """x: B×3×160×256 in [0, 1] → logits B×3×(K−1) (windows left, centre, right); with
+        ``columns`` also the column head's, B×8×(K−1) (left to right)."""
         a = self.features(x)
-        return torch.stack([h(a[:, :, :, c0:c1].flatten(1))
-                            for h, (c0, c1) in zip(self.heads, WINDOWS)], dim=1)
+        windows = torch.stack([h(a[:, :, :, c0:c1].flatten(1))
+                               for h, (c0, c1) in zip(self.heads, WINDOWS)], dim=1)
+        if not columns:
+            return windows
+        strips = a.permute(0, 3, 1, 2).flatten(2)  # B×8×(128·5)
+        return windows, self.column_head(strips)
 
 
 def ordinal_loss(logits: torch.Tensor, targets: torch.Tensor,
@@ -151,7 +161,8 @@ def build(config: dict) -> nn.Module:
     """The checkpoint registry's builder for both architectures."""
     if config.get("model", "nsidora") == "two-stream":
         return TwoStreamNet()
-    return NSIDORNet(int(config.get("K", 15)), config.get("head", "ordinal"))
+    return NSIDORNet(int(config.get("K", 15)), config.get("head", "ordinal"),
+                     bool(config.get("columns", False)))
 
 
 def discretization_of(config: dict) -> Discretization:

@@ -24,6 +24,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..maps import CorridorMap, Obstacle, clip_segment, free_rectangles  # noqa: E402
+from ..perception.windows import COLUMNS, windows_of  # noqa: E402
 from .looks import Look  # noqa: E402
 from .people import Appearance, Walker, figure_xml  # noqa: E402
 
@@ -523,6 +524,13 @@ class MapWorld:
         own row passes: a box 0.99 m tall, under a camera at 1.015 m, was read clear and flown
         into; eval missions seed 0, mission 88). The windows overlap as the network's feature
         windows do: columns [0, W/2), [W/4, 3W/4), [W/2, W)."""
+        return windows_of(self.column_distances(x, y, z, yaw_deg))
+
+    def column_distances(self, x: float, y: float, z: float, yaw_deg: float,
+                         columns: int = COLUMNS) -> np.ndarray:
+        """The nearest surface, as ``window_distances`` measures it, through each of
+        ``columns`` equal vertical strips of the picture, left to right (8: the strips of
+        NSIDOR-Net's 128×5×8 feature map; the windows are their minima over 4)."""
         yaw = math.radians(yaw_deg)
         cx = x + self.camera.forward * math.cos(yaw)
         cy = y + self.camera.forward * math.sin(yaw)
@@ -530,9 +538,7 @@ class MapWorld:
             self._place_drone(x, y, z, yaw)
             dist = np.min([self._cast(cx, cy, h, yaw + self._angles)
                            for h in (z + self.camera.up, z - BODY_BAND_M, z + BODY_BAND_M)], axis=0)
-        n = len(dist)
-        return (float(dist[:n // 2].min()), float(dist[n // 4:3 * n // 4].min()),
-                float(dist[n // 2:].min()))
+        return dist.reshape(columns, -1).min(axis=1)
 
     # -------------------------------------------------------------- the camera
     def _geoms_of(self, prefix: str) -> np.ndarray:

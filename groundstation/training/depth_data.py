@@ -5,7 +5,7 @@ On disk (a user's own recordings can be written the same way)::
 
     DIR/frames/000000.jpg …        the camera frames, 256×160 (any size is resized on load)
     DIR/labels.csv                 one row per frame, in flight order:
-        frame,flight,seq,t,map,world_seed,x,y,z,yaw,left,centre,right
+        frame,flight,seq,t,map,world_seed,x,y,z,yaw,left,centre,right[,col0,…,col7]
     DIR/info.json                  how the set was made (command, maps, seed, counts)
 
 ``left, centre, right`` are metres to the nearest surface along horizontal rays through each
@@ -13,6 +13,10 @@ window's pixel columns (empty: not known — training and scoring leave that win
 (``MapWorld.window_distances``: what the drone's body would meet; sets made before
 2026-12-18's twenty-first session have the camera's row only). Rows with the same ``flight`` are
 consecutive frames of one flight at ``seq`` order (the two-stream model needs the previous one).
+``col0 … col7`` (optional; sets rendered since 2026-12-24's fiftieth session have them) are the
+same distance through each eighth of the picture's width, left to right
+(``MapWorld.column_distances``): the windows are their minima over columns 0–3, 2–5 and 4–7.
+``train depth --column-weight`` teaches them as an auxiliary target.
 
 :func:`from_recordings` writes flights kept with ``fly/follow --record`` in this format: a dry
 run's frames with the simulator's exact labels, a real flight's with its Multi-ranger's front
@@ -33,9 +37,11 @@ import numpy as np
 
 from ..errors import UsageError
 from ..maps import CorridorMap, Obstacle, load_map
+from ..perception.windows import COLUMNS, windows_of
 
 FIELDS = ("frame", "flight", "seq", "t", "map", "world_seed", "x", "y", "z", "yaw", "left",
           "centre", "right")
+COLUMN_FIELDS = tuple(f"col{i}" for i in range(COLUMNS))
 FRAMES_PER_FLIGHT = 16
 FPS = 15.0
 
@@ -55,6 +61,7 @@ class Row:
     left: float
     centre: float
     right: float
+    columns: tuple = (math.nan,) * COLUMNS  # per-column distances where the set has them
 
 
 def random_obstacles(m: CorridorMap, rng: np.random.Generator, n: int, corridors=None,
@@ -196,10 +203,11 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
     rng = np.random.default_rng([seed, done])
     per_world = max(4, 4 * FRAMES_PER_FLIGHT // frames_per_flight)
     new_file = not labels.exists()
+    with_columns = new_file or _has_columns(labels)  # an older set resumes in its own format
     with labels.open("a", newline="") as fh:
         writer = csv.writer(fh)
         if new_file:
-            writer.writerow(FIELDS)
+            writer.writerow(FIELDS + COLUMN_FIELDS)
         world = None
         while done < frames:
             if world is None or flight % per_world == 0:  # a new building every few flights
@@ -236,12 +244,15 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
                     break
                 image = cv2.cvtColor(world.render(x, y, z, yaw), cv2.COLOR_RGB2BGR)
                 image = artefacts.apply(image, rng)
-                left, centre, right = world.window_distances(x, y, z, yaw)
+                columns = world.column_distances(x, y, z, yaw)
+                left, centre, right = windows_of(columns)
                 name = f"{done:06d}.jpg"
                 cv2.imwrite(str(out / "frames" / name), image, [cv2.IMWRITE_JPEG_QUALITY, 92])
                 writer.writerow([name, flight, k, f"{t:.3f}", map_name, wseed, f"{x:.3f}",
                                  f"{y:.3f}", f"{z:.3f}", f"{yaw:.2f}", f"{min(left, 99):.3f}",
-                                 f"{min(centre, 99):.3f}", f"{min(right, 99):.3f}"])
+                                 f"{min(centre, 99):.3f}", f"{min(right, 99):.3f}",
+                                 *([f"{min(c, 99):.3f}" for c in columns] if with_columns
+                                   else [])])
                 done += 1
                 if progress:
                     progress(1)
@@ -256,7 +267,8 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
             flight += 1
         if world is not None:
             world.close()
-    info = {"frames": done, "maps": maps, "seed": seed, "fields": FIELDS,
+    info = {"frames": done, "maps": maps, "seed": seed,
+            "fields": FIELDS + (COLUMN_FIELDS if with_columns else ()),
             "flight_frames": frames_per_flight, "facing_boxes": facing_boxes,
             "level_boxes": level_boxes, "facing_people": facing_people,
             "labels": "body band"}
@@ -269,12 +281,18 @@ def _label(text: str) -> float:
     return float(text) if text.strip() else math.nan
 
 
+def _has_columns(labels: Path) -> bool:
+    with labels.open(newline="") as fh:
+        return set(COLUMN_FIELDS) <= set(next(csv.reader(fh), []))
+
+
 def read_rows(data: Path) -> list[Row]:
     from . import read_labels
     return read_labels(data, "depth", FIELDS, lambda r: Row(
         r["frame"], int(r["flight"]), int(r["seq"]), float(r["t"]), r["map"],
         int(r["world_seed"]), float(r["x"]), float(r["y"]), float(r["z"]), float(r["yaw"]),
-        _label(r["left"]), _label(r["centre"]), _label(r["right"])))
+        _label(r["left"]), _label(r["centre"]), _label(r["right"]),
+        tuple(_label(r.get(f) or "") for f in COLUMN_FIELDS)))
 
 
 FRONT_WITHIN_S = 0.06  # a Multi-ranger range labels a frame this near it in time (20 Hz log)
@@ -402,6 +420,7 @@ class DepthFrames:
         rows = self.rows
         self._index = {(r.flight, r.seq): i for i, r in enumerate(rows)}
         self.labels = np.array([[r.left, r.centre, r.right] for r in rows], dtype=np.float32)
+        self.columns = np.array([r.columns for r in rows], dtype=np.float32).reshape(-1, COLUMNS)
 
     def __len__(self) -> int:
         return len(self.rows)

@@ -32,7 +32,8 @@ from .depth_metrics import evaluate_predictions
 
 
 class TorchFrames(Dataset):
-    """(image, [flow,] distances) samples; ``augment`` mirrors (swapping left and right),
+    """(image, [flow,] distances) samples, the distances the three windows' then the
+    ``COLUMNS`` columns' (NaN where the set has none); ``augment`` mirrors (reversing both),
     jitters brightness and contrast and casts a colour (a gain per channel: white balance
     differs from camera to camera and room to room)."""
 
@@ -54,13 +55,13 @@ class TorchFrames(Dataset):
     def __getitem__(self, i):
         rng = self.rng() if self.augment else None
         img = self.frames.image(i)
-        y = self.frames.labels[i].copy()
+        y = np.concatenate([self.frames.labels[i], self.frames.columns[i]])
         flow = flow_input(self.frames.image(self.frames.previous(i)), img) \
             if self.two_stream else None
         if rng is not None:
             if rng.random() < 0.5:
                 img = img[:, ::-1]
-                y = y[::-1].copy()
+                y = np.concatenate([y[:3][::-1], y[3:][::-1]])
                 if flow is not None:
                     flow = flow[:, ::-1].copy()
                     flow[..., 1] = (0.5 - flow[..., 1]) % 1.0  # the flow's angle mirrors too
@@ -97,13 +98,20 @@ def train(args) -> dict:
     torch.manual_seed(args.seed + rank)
     random.seed(args.seed + rank)
     np.random.seed(args.seed + rank)
-    torch.set_num_threads(max(1, (os.cpu_count() or 2) // world))
+    torch.set_num_threads(max(1, len(os.sched_getaffinity(0)) // world))  # taskset-aware
     disc = Discretization(args.discretization)
     kind = args.model
     config = {"model": kind, "K": disc.K, "head": args.head,
               "discretization": {"strategy": disc.strategy, "K": disc.K, "d_low": disc.d_low,
                                  "d_high": disc.d_high, "D0": disc.D0, "DK": disc.DK}}
-    model = TwoStreamNet() if kind == "two-stream" else NSIDORNet(disc.K, args.head)
+    column_weight = getattr(args, "column_weight", 0.0)
+    if column_weight:
+        if kind == "two-stream":
+            raise UsageError("--column-weight teaches NSIDOR-Net's column head; the two-stream "
+                             "model has none: leave it out")
+        config["columns"] = True
+    model = TwoStreamNet() if kind == "two-stream" else NSIDORNet(disc.K, args.head,
+                                                                  bool(column_weight))
     if args.init:
         init_from(model, args.init, config,
                   "pass the matching --model/--head/--discretization")
@@ -114,9 +122,14 @@ def train(args) -> dict:
     if len(train_set) == 0 or len(val_set) == 0:
         raise UsageError(f"{args.data}: need frames in both the training and the validation "
                          f"split (every 10th flight); make a larger set")
+    if column_weight and not np.isfinite(train_set.columns).any():
+        raise UsageError(f"{args.data}: --column-weight needs per-column labels (col0…col7), "
+                         f"which sets rendered before this version lack; render the set again "
+                         f"or leave --column-weight out")
     if args.max_steps:
         train_set.rows = train_set.rows[:args.max_steps * args.batch * world]
         train_set.labels = train_set.labels[:len(train_set.rows)]
+        train_set.columns = train_set.columns[:len(train_set.rows)]
     ds = TorchFrames(train_set, kind == "two-stream", True, args.seed)
     sampler = DistributedSampler(ds, world, rank, shuffle=True, seed=args.seed) \
         if world > 1 else None
@@ -147,9 +160,10 @@ def train(args) -> dict:
             bar = tqdm(total=len(loader), desc=f"epoch {epoch + 1}/{args.epochs}", unit="step",
                        file=sys.stderr)
         for step, batch in enumerate(loader):
-            y = batch[-1]
-            known = torch.isfinite(y)  # a recording's side windows may have no label
-            y = torch.where(known, y, torch.ones_like(y))
+            y_all = batch[-1]
+            known_all = torch.isfinite(y_all)  # a recording's side windows may have no label
+            y_all = torch.where(known_all, y_all, torch.ones_like(y_all))
+            y, known = y_all[:, :3], known_all[:, :3]
             with torch.autocast(device, dtype=torch.bfloat16, enabled=args.bf16):
                 if kind == "two-stream":
                     out_ = net(batch[0].contiguous(memory_format=torch.channels_last),
@@ -158,6 +172,13 @@ def train(args) -> dict:
                         out_, torch.log(y.clamp(disc.D0, disc.DK) + disc.delta),
                         reduction="none")
                     loss = (err * known).sum() / known.sum().clamp(min=1)
+                elif column_weight:
+                    logits, col_logits = net(
+                        batch[0].contiguous(memory_format=torch.channels_last), columns=True)
+                    loss = ordinal_loss(logits.float(), torch.from_numpy(
+                        disc.targets(y.numpy())), known) + column_weight * ordinal_loss(
+                        col_logits.float(), torch.from_numpy(disc.targets(y_all[:, 3:].numpy())),
+                        known_all[:, 3:])
                 else:
                     logits = net(batch[0].contiguous(memory_format=torch.channels_last)).float()
                     loss = ordinal_loss(logits, torch.from_numpy(disc.targets(y.numpy())),
@@ -211,7 +232,7 @@ def validate(model, frames: DepthFrames, disc, kind, args) -> dict:
         d, _ = predict(model, inputs, disc, kind,
                        "coral" if getattr(args, "head", "ordinal") == "coral" else "penalty")
         preds.append(d.numpy())
-        trues.append(batch[-1].numpy())
+        trues.append(batch[-1][:, :3].numpy())
     model.train()
     return evaluate_predictions(np.concatenate(preds), np.concatenate(trues), disc)
 
