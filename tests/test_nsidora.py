@@ -158,6 +158,18 @@ def test_labels_are_the_world_geometry_at_each_frame(tiny_set):
     assert frames.previous(1) == 0 or frames.rows[1].seq == 0
 
 
+def test_a_set_made_before_the_columns_resumes_in_its_own_format(tmp_path):
+    generate(tmp_path, ["maps/lab.yaml"], 8, seed=4, clutter=False)
+    labels = tmp_path / "labels.csv"
+    lines = labels.read_text().splitlines()
+    labels.write_text("".join(",".join(line.split(",")[:13]) + "\n" for line in lines))
+    generate(tmp_path, ["maps/lab.yaml"], 16, seed=4, clutter=False)
+    assert {len(line.split(",")) for line in labels.read_text().splitlines()} == {13}
+    frames = DepthFrames(tmp_path)
+    assert len(frames) == 16 and np.isnan(frames.columns).all()
+    assert np.isfinite(frames.labels).all()
+
+
 def test_short_flights_give_more_views_for_the_same_frames(tmp_path):
     generate(tmp_path, ["maps/lab.yaml"], 9, seed=4, clutter=False, frames_per_flight=3)
     rows = DepthFrames(tmp_path).rows
