@@ -4,6 +4,7 @@ application (it patches the controller and the simulated Crazyflie to look insid
 
     MUJOCO_GL=egl python docs/experiments/trace_mission.py SEED MISSION [--no-walkers]
         [--set looming=1 --set closing.forget_s=2 …] [--multiranger] [--last 8]
+        [--perception FILE]
 
 MISSION is 1-based, as `eval missions --only` counts; the missions are the shipped maps'
 (lab, ring, office), as `eval missions` makes them. `--set` takes what `eval missions --set`
@@ -31,6 +32,8 @@ def main() -> None:
     p.add_argument("--set", action="append", default=[], type=cli._config_setting,
                    metavar="FIELD=VALUE")
     p.add_argument("--multiranger", action="store_true")
+    p.add_argument("--perception", default="models/nsidora.pt", metavar="FILE",
+                   help="the NSIDORA checkpoint to fly on (default: the shipped one)")
     p.add_argument("--last", type=float, default=8.0, help="seconds before the end to print")
     a = p.parse_args()
     config = cli.with_settings(FlightConfig(), a.set)
@@ -68,7 +71,7 @@ def main() -> None:
     C.SimCrazyflie.__init__, F.FlightController.step = spy_init, spy_step
     missions = M.make_missions(["maps/lab.yaml", "maps/ring.yaml", "maps/office.yaml"],
                                max(a.mission, 100), a.seed, walkers=not a.no_walkers)
-    M._init_worker("models/nsidora.pt", "people", config, {"multiranger": a.multiranger})
+    M._init_worker(a.perception, "people", config, {"multiranger": a.multiranger})
     outcome = M.fly(missions[a.mission - 1])
     end = rows[-1][0] if rows else 0.0
     for t, line in rows:
