@@ -7,7 +7,8 @@ giving P(y ≥ D_k). ``head="coral"`` is our variant: one weight vector per wind
 ordered biases (CORAL), so the probabilities fall with k and predictions are consistent.
 ``columns=True`` adds, for training only, our auxiliary column head: one ordinal block shared
 by the 8 feature-map columns (128×5×1 each), taught each column's own distance. Three scalars
-a frame say little about where in a window the near thing is; eight say more. The flight's
+a frame say little about where in a window the near thing is; eight say more. Measured, it
+leaves the windows' accuracy where it was (docs/results-depth.md, round 11). The flight's
 graph (``forward(x)``) is the paper's either way.
 
 Two-stream (Kouris & Bouganis, IROS 2018, as we build it): an appearance stream (ResNet-8 on
