@@ -104,7 +104,7 @@ def train(args) -> dict:
     config = {"model": kind, "K": disc.K, "head": args.head,
               "discretization": {"strategy": disc.strategy, "K": disc.K, "d_low": disc.d_low,
                                  "d_high": disc.d_high, "D0": disc.D0, "DK": disc.DK}}
-    column_weight = getattr(args, "column_weight", 0.0)
+    column_weight = args.column_weight
     if column_weight:
         if kind == "two-stream":
             raise UsageError("--column-weight teaches NSIDOR-Net's column head; the two-stream "
@@ -172,17 +172,16 @@ def train(args) -> dict:
                         out_, torch.log(y.clamp(disc.D0, disc.DK) + disc.delta),
                         reduction="none")
                     loss = (err * known).sum() / known.sum().clamp(min=1)
-                elif column_weight:
-                    logits, col_logits = net(
-                        batch[0].contiguous(memory_format=torch.channels_last), columns=True)
-                    loss = ordinal_loss(logits.float(), torch.from_numpy(
-                        disc.targets(y.numpy())), known) + column_weight * ordinal_loss(
-                        col_logits.float(), torch.from_numpy(disc.targets(y_all[:, 3:].numpy())),
-                        known_all[:, 3:])
                 else:
-                    logits = net(batch[0].contiguous(memory_format=torch.channels_last)).float()
-                    loss = ordinal_loss(logits, torch.from_numpy(disc.targets(y.numpy())),
+                    x = batch[0].contiguous(memory_format=torch.channels_last)
+                    logits, col_logits = net(x, columns=True) if column_weight else (net(x), None)
+                    loss = ordinal_loss(logits.float(), torch.from_numpy(disc.targets(y.numpy())),
                                         known)
+                    if col_logits is not None:  # the column head's, beside the windows'
+                        loss = loss + column_weight * ordinal_loss(
+                            col_logits.float(),
+                            torch.from_numpy(disc.targets(y_all[:, 3:].numpy())),
+                            known_all[:, 3:])
             for group in opt.param_groups:
                 group["lr"] = lr_at(epoch * per_epoch + step)
             opt.zero_grad(set_to_none=True)
