@@ -425,6 +425,11 @@ class DepthFrames:
     def __len__(self) -> int:
         return len(self.rows)
 
+    def keep_first(self, n: int) -> None:
+        """Only the first ``n`` frames (smoke runs); what goes with each frame is cut alike."""
+        self.rows, self._roots = self.rows[:n], self._roots[:n]
+        self.labels, self.columns = self.labels[:n], self.columns[:n]
+
     def image(self, i: int) -> np.ndarray:
         path = self._roots[i] / "frames" / self.rows[i].frame
         img = cv2.imread(str(path), cv2.IMREAD_COLOR)

@@ -127,9 +127,7 @@ def train(args) -> dict:
                          f"which sets rendered before this version lack; render the set again "
                          f"or leave --column-weight out")
     if args.max_steps:
-        train_set.rows = train_set.rows[:args.max_steps * args.batch * world]
-        train_set.labels = train_set.labels[:len(train_set.rows)]
-        train_set.columns = train_set.columns[:len(train_set.rows)]
+        train_set.keep_first(args.max_steps * args.batch * world)
     ds = TorchFrames(train_set, kind == "two-stream", True, args.seed)
     sampler = DistributedSampler(ds, world, rank, shuffle=True, seed=args.seed) \
         if world > 1 else None
