@@ -75,6 +75,30 @@ def test_decoders_agree_on_consistent_labels_and_differ_on_inconsistent_ones():
     assert float(d.decode_coral(probs)) == pytest.approx(mids[3])
 
 
+def _penalty_step_by_step(d: Discretization, labels: np.ndarray) -> np.ndarray:
+    """Eq. 10 as its docstring says it, one threshold at a time, in float32."""
+    mids = d.midpoints_m().astype(np.float32)
+    out = np.empty(labels.shape[:-1], np.float32)
+    for idx in np.ndindex(out.shape):
+        total, w = np.float32(mids[0]), np.float32(1.0)
+        for k, passed in enumerate(labels[idx]):
+            total = np.float32(total + np.float32(mids[k + 1] - mids[k]) * np.float32(passed) * w)
+            w = np.float32(min(w * (2.0 if passed else 0.5), 1.0))
+        out[idx] = total
+    return out
+
+
+@pytest.mark.parametrize("strategy,K", [("nsid", 15), ("nud", 15), ("sid", 5), ("ud", 40)])
+def test_penalty_decoder_is_eq_10_to_the_bit_on_any_label_vector(strategy, K):
+    d = Discretization(strategy, K)
+    rng = np.random.default_rng(K)
+    for p in (0.1, 0.5, 0.9):  # mostly 0s, mixed, mostly 1s: long runs and many flips
+        labels = rng.random((50, 3, K - 1)) < p
+        assert np.array_equal(d.decode_penalty(labels), _penalty_step_by_step(d, labels))
+    one = np.array([True, False, True] + [False] * (K - 4))
+    assert np.array_equal(d.decode_penalty(one), _penalty_step_by_step(d, one[None])[0])
+
+
 # ---------------------------------------------------------------------- the networks
 def test_nsidor_net_shapes_and_windows():
     net = NSIDORNet(15).eval()

@@ -26,6 +26,7 @@ for every distance and carries nothing, so the network has the K−1 informative
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -110,10 +111,14 @@ class Discretization:
     # -------------------------------------------------------------- decoders
     # numpy in, numpy out (torch tensors are accepted): the flight decodes one 3×(K−1) vector
     # per frame, where a torch op costs more than the arithmetic.
+    @functools.cached_property
+    def _mids32(self) -> np.ndarray:
+        return self.midpoints_m().astype(np.float32)
+
     def decode_dorn(self, labels) -> np.ndarray:
         """DORN's decoder: count the thresholds passed, take that interval's midpoint."""
         count = np.clip(np.asarray(labels, dtype=np.float32).sum(-1).astype(int), 0, self.K - 1)
-        return self.midpoints_m().astype(np.float32)[count]
+        return self._mids32[count]
 
     def decode_penalty(self, labels) -> np.ndarray:
         """The penalty decoder of Eq. 10, in this reading: starting from the first interval's
@@ -123,17 +128,21 @@ class Discretization:
         follows 0s (an inconsistent prediction) counts less. The paper's ω_i uses u(l^i),
         under which a 1 would restore its own weight and nothing would be penalised; with the
         shift by one, a consistent label vector decodes exactly as DORN's does, so comparing
-        the two isolates the handling of inconsistent predictions."""
+        the two isolates the handling of inconsistent predictions.
+
+        Without a loop over k (the flight decodes every frame): log2 ω is a walk of ±1 held
+        at or below 0, so log2 ω_k = c_k − max(0, c_0 … c_k) with c the running sum of the
+        ±1 before step k; the steps are added one by one in float32 as the loop did."""
         passed = np.asarray(labels, dtype=np.float32) > 0.5
-        mids = self.midpoints_m().astype(np.float32)
+        mids = self._mids32
         steps = mids[1:] - mids[:-1]  # K−1 steps between midpoints
-        w = np.ones(passed.shape[:-1], np.float32)
-        total = np.full(passed.shape[:-1], mids[0], np.float32)
-        for k in range(self.K - 1):
-            lk = passed[..., k]
-            total += steps[k] * lk * w
-            w = np.minimum(w * np.where(lk, 2.0, 0.5), 1.0)
-        return total
+        walk = np.cumsum(np.where(passed, 1, -1), axis=-1)
+        before = np.concatenate([np.zeros_like(walk[..., :1]), walk[..., :-1]], axis=-1)
+        w = np.exp2(before - np.maximum.accumulate(np.maximum(before, 0), axis=-1)
+                    ).astype(np.float32)
+        terms = np.concatenate([np.broadcast_to(mids[0], passed.shape[:-1] + (1,)),
+                                steps * passed * w], axis=-1)
+        return np.cumsum(terms, axis=-1, dtype=np.float32)[..., -1]
 
     def decode_coral(self, probs) -> np.ndarray:
         """A rank-consistent head's probabilities fall with k: count those above ½."""
