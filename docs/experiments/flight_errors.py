@@ -14,6 +14,7 @@ import numpy as np
 from groundstation.perception import checkpoint
 from groundstation.perception.nsidora import FrameDistances, discretization_of
 from groundstation.training.depth_data import DepthFrames
+from groundstation.training.eval_depth import predict
 
 BANDS = (0.0, 0.15, 0.25, 0.35, 0.5)
 
@@ -29,7 +30,7 @@ def main() -> None:
         net = FrameDistances(model, ck["config"], "auto", 1, "penalty")
         for d in a.data:
             frames = DepthFrames([d], "all")
-            pred = np.array([net(frames.image(i), None) for i in range(len(frames))])
+            pred = predict(net, frames)
             true = frames.labels
             known = np.isfinite(true)
             pred, true = pred[known], true[known]

@@ -18,6 +18,7 @@ from groundstation.perception.nsidora import discretization_of
 from groundstation.perception.windows import COLUMNS, WINDOWS
 from groundstation.training import to_batch
 from groundstation.training.depth_data import DepthFrames
+from groundstation.training.depth_metrics import detection
 
 
 def detail(image: np.ndarray) -> np.ndarray:
@@ -32,10 +33,8 @@ def detail(image: np.ndarray) -> np.ndarray:
 
 
 def f1(pred: np.ndarray, true: np.ndarray) -> tuple[float, float, float, int]:
-    tp, fp, fn = (pred & true).sum(), (pred & ~true).sum(), (~pred & true).sum()
-    p = tp / (tp + fp) if tp + fp else float("nan")
-    r = tp / (tp + fn) if tp + fn else float("nan")
-    return p, r, (2 * p * r / (p + r) if tp else 0.0), int(true.sum())
+    d = detection(pred, true)
+    return d["precision"], d["recall"], d["f1"], d["support"]
 
 
 @torch.inference_mode()

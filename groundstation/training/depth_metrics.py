@@ -13,7 +13,8 @@ import numpy as np
 from ..perception.discretization import Discretization
 
 
-def _detection(pred: np.ndarray, true: np.ndarray) -> dict:
+def detection(pred: np.ndarray, true: np.ndarray) -> dict:
+    """Accuracy, precision, recall, F1 and support of boolean predictions against truth."""
     tp = float(np.sum(pred & true))
     fp = float(np.sum(pred & ~true))
     fn = float(np.sum(~pred & true))
@@ -35,8 +36,8 @@ def evaluate_predictions(pred: np.ndarray, true: np.ndarray, disc: Discretizatio
     known = np.isfinite(true)
     pred = np.clip(pred[known], disc.D0, disc.DK)
     true = np.clip(true[known], disc.D0, disc.DK)
-    danger = _detection(pred < disc.d_low, true < disc.d_low)
-    safe = _detection(pred >= disc.d_high, true >= disc.d_high)
+    danger = detection(pred < disc.d_low, true < disc.d_low)
+    safe = detection(pred >= disc.d_high, true >= disc.d_high)
     decision = (true >= disc.d_low) & (true < disc.d_high)
     cls = Discretization("nsid", disc.K, disc.d_low, disc.d_high, disc.D0, disc.DK).classify(true)
     top10 = decision & (cls <= 10)

@@ -31,13 +31,7 @@ def run(args) -> dict:
         raise UsageError(f"{data}: no frame with a label to score")
     net = FrameDistances(model, config, getattr(args, "backend", "auto"), 1, args.decoder)
     decoder = net.decoder
-    preds = np.empty((len(frames), 3), np.float32)
-    for i in range(len(frames)):
-        image = frames.image(i)
-        previous = frames.image(frames.previous(i)) if kind == "two-stream" else None
-        preds[i] = net(image, previous)
-    trues = frames.labels
-    result = evaluate_predictions(preds, trues, disc)
+    result = evaluate_predictions(predict(net, frames, kind), frames.labels, disc)
     result["fps"] = batch1_fps(net)
     result.update(model=str(args.model), arch=ck["arch"], backend=net.backend,
                   decoder=decoder if kind != "two-stream" else "regression",
@@ -56,6 +50,15 @@ def run(args) -> dict:
     print("  per-class RMSE (m): " + " ".join(f"{v:.3f}" for v in result["per_class_rmse_m"]))
     print(f"  {result['fps']:.0f} frames/s batch-1 with preprocessing ({net.backend}, 1 thread)")
     return result
+
+
+def predict(net: FrameDistances, frames: DepthFrames, kind: str = "nsidora") -> np.ndarray:
+    """The three window distances of every frame, one at a time as in flight (N, 3)."""
+    preds = np.empty((len(frames), 3), np.float32)
+    for i in range(len(frames)):
+        previous = frames.image(frames.previous(i)) if kind == "two-stream" else None
+        preds[i] = net(frames.image(i), previous)
+    return preds
 
 
 def batch1_fps(net: FrameDistances, seconds: float = 2.0) -> float:
