@@ -1491,7 +1491,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "of the 8 feature-map columns' own distance, its ordinal loss "
                              "weighted W beside the windows' (0, the default: off; needs a "
                              "set with col0…col7)")
-    tdepth.add_argument("--workers", type=int, default=1, help="data loader processes (1)")
+    tdepth.add_argument("--workers", type=int, default=None,
+                        help="data loader processes (default: 1, or 0 where each process has "
+                             "one core, as under torchrun on 2 cores: the loader then only "
+                             "contends with the training for it)")
     tdepth.add_argument("--bf16", action="store_true",
                         help="bfloat16 autocast (weights stay fp32): ~25 %% faster on CPUs "
                              "with AMX or AVX-512 BF16")

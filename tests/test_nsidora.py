@@ -288,6 +288,14 @@ def _args(data, out, **kw):
     return SimpleNamespace(**base)
 
 
+def test_data_loader_processes_default_to_none_for_one_core_ranks_and_obey_workers():
+    from groundstation.training.train_depth import loader_workers
+    assert loader_workers(None, 1, 2) == 0  # torchrun on 2 cores: load inside each rank
+    assert loader_workers(None, 1, 1) == 1  # one process, one core: a loader as before
+    assert loader_workers(None, 4, 2) == 1
+    assert loader_workers(3, 1, 2) == 3  # asked for: obeyed
+
+
 def test_a_tiny_training_run_lowers_the_loss_and_keeps_a_loadable_checkpoint(tiny_set, tmp_path):
     from groundstation.training.train_depth import train
     torch.manual_seed(0)

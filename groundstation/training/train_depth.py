@@ -93,12 +93,23 @@ def predict(model, batch, disc: Discretization, kind: str, decoder: str = "penal
     return d, probs
 
 
+def loader_workers(asked: int | None, cores: int, world: int) -> int:
+    """``--workers``, or by default 1, and 0 for DDP ranks of one core each: two ranks with a
+    loader each on 2 cores trained at 237 images/s, loading in the ranks at 268 (Zen 5,
+    fifty-third session)."""
+    if asked is not None:
+        return asked
+    return 0 if world > 1 and cores <= 1 else 1
+
+
 def train(args) -> dict:
     rank, world = _setup_distributed()
     torch.manual_seed(args.seed + rank)
     random.seed(args.seed + rank)
     np.random.seed(args.seed + rank)
-    torch.set_num_threads(max(1, len(os.sched_getaffinity(0)) // world))  # taskset-aware
+    cores = max(1, len(os.sched_getaffinity(0)) // world)  # taskset-aware
+    torch.set_num_threads(cores)
+    n_workers = loader_workers(args.workers, cores, world)
     disc = Discretization(args.discretization)
     kind = args.model
     config = {"model": kind, "K": disc.K, "head": args.head,
@@ -132,9 +143,9 @@ def train(args) -> dict:
     sampler = DistributedSampler(ds, world, rank, shuffle=True, seed=args.seed) \
         if world > 1 else None
     loader = DataLoader(ds, batch_size=args.batch, shuffle=sampler is None, sampler=sampler,
-                        num_workers=args.workers, drop_last=True,
+                        num_workers=n_workers, drop_last=True,
                         generator=torch.Generator().manual_seed(args.seed),
-                        persistent_workers=args.workers > 0)
+                        persistent_workers=n_workers > 0)
     net = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     per_epoch = max(1, min(len(loader), args.max_steps or len(loader)))
