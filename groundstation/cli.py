@@ -671,7 +671,8 @@ def cmd_dataset_depth(args) -> int:
               disable=args.quiet) as bar:
         n = generate(out, args.maps, args.frames, args.seed, progress=bar.update,
                      frames_per_flight=args.flight_frames, facing_boxes=args.facing_boxes,
-                     level_boxes=args.level_boxes, facing_people=args.facing_people)
+                     level_boxes=args.level_boxes, facing_people=args.facing_people,
+                     slide=args.slide)
     print(f"{out}: {n} frames with window labels (labels.csv, frames/)")
     return 0
 
@@ -1416,6 +1417,9 @@ def build_parser() -> argparse.ArgumentParser:
     ddepth.add_argument("--facing-people", type=_number(0.0, 1.0), default=0.0, metavar="P",
                         help="fraction of flights that start 0.1-1.4 m from a person, who "
                              "may be anywhere across the view (0)")
+    ddepth.add_argument("--slide", type=_number(0.0, 2.0), default=0.0, metavar="M_S",
+                        help="each flight also drifts sideways at up to this speed (m/s), as "
+                             "the drone does when it sidesteps (0: along its heading only)")
     ddepth.add_argument("--from-recording", nargs="+", metavar="DIR",
                         help="instead of rendering: the frames of flights kept with "
                              "`fly/follow --record`, labelled by the simulator (dry runs) or "
@@ -1491,6 +1495,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "of the 8 feature-map columns' own distance, its ordinal loss "
                              "weighted W beside the windows' (0, the default: off; needs a "
                              "set with col0…col7)")
+    tdepth.add_argument("--motion", action="store_true",
+                        help="our variant, not the paper's: NSIDOR-Net also sees the previous "
+                             "frame and the drone's motion and height between the two (the "
+                             "set's poses; in flight, the state estimate's)")
     tdepth.add_argument("--workers", type=int, default=None,
                         help="data loader processes (default: 1, or 0 where each process has "
                              "one core, as under torchrun on 2 cores: the loader then only "

@@ -280,10 +280,78 @@ def test_augmentation_mirrors_the_labels_and_repeats_for_a_seed(tiny_set):
     assert not all(torch.equal(p[0], q[0]) for p, q in zip(firsts, again))
 
 
+def test_the_motion_between_two_frames_is_read_from_their_poses(tmp_path):
+    header = "frame,flight,seq,t,map,world_seed,x,y,z,yaw,left,centre,right\n"
+    (tmp_path / "labels.csv").write_text(
+        header + "a.jpg,0,0,0.0,lab,1,0.0,0.0,1.2,90.0,1,1,1\n"
+        "b.jpg,0,1,0.1,lab,1,0.05,0.02,1.2,100.0,1,1,1\n"
+        "c.jpg,1,0,0.0,lab,1,3.0,3.0,0.7,-179.0,1,1,1\n"
+        "d.jpg,1,1,0.2,lab,1,3.0,3.0,0.7,179.0,1,1,1\n")
+    frames = DepthFrames(tmp_path)
+    # facing +y, moved 2 cm ahead and 5 cm to the right (+x), turned 10° left, in 0.1 s
+    assert frames.motion(1) == pytest.approx([0.2, -0.5, math.radians(100), 1.2], abs=1e-5)
+    assert frames.motion(0).tolist() == pytest.approx([0, 0, 0, 1.2])  # a flight's first
+    assert frames.motion(3)[2] == pytest.approx(math.radians(-2) / 0.2)  # the short way round
+
+
+def test_sliding_flights_drift_sideways_and_others_keep_to_their_heading(tmp_path):
+    generate(tmp_path / "slide", ["maps/lab.yaml"], 32, seed=6, clutter=False,
+             frames_per_flight=4, slide=0.6)
+    generate(tmp_path / "plain", ["maps/lab.yaml"], 32, seed=6, clutter=False,
+             frames_per_flight=4)
+    for name, most in (("slide", 0.6), ("plain", 0.0)):
+        frames = DepthFrames(tmp_path / name)
+        moving = np.array([frames.motion(i) for i in range(32) if frames.rows[i].seq])
+        assert np.all(np.abs(moving[:, 1]) <= most + 0.05)  # poses are kept to the mm
+        assert np.all(moving[:, 0] >= -0.05) and np.all(moving[:, 0] <= 0.85)
+        if most:
+            assert np.abs(moving[:, 1]).max() > 0.1
+
+
+def test_the_motion_input_variant_sees_the_previous_frame_and_the_motion():
+    torch.manual_seed(0)
+    net = NSIDORNet(15, motion=True).eval()
+    x, prev = torch.rand(2, 3, 160, 256), torch.rand(2, 3, 160, 256)
+    m = torch.tensor([[0.3, 0.0, 0.0, 1.0], [0.3, 0.0, 0.0, 1.0]])
+    with torch.no_grad():
+        out = net(x, prev, m)
+        assert out.shape == (2, 3, 14)
+        assert not torch.equal(out, net(x, x, m))  # the previous frame counts
+        assert not torch.equal(out, net(x, prev, m * 2))  # and so does the motion
+    assert net.features.pre[0].in_channels == 3 + 3 + 4
+    assert NSIDORNet(15).features.pre[0].in_channels == 3  # the paper's, unless asked
+
+
+def test_motion_augmentation_mirrors_the_sideways_speed_and_the_turn(tmp_path):
+    from groundstation.training.train_depth import TorchFrames
+    generate(tmp_path, ["maps/lab.yaml"], 12, seed=7, clutter=False, frames_per_flight=4,
+             slide=0.5)
+    frames = DepthFrames(tmp_path)
+    torch.manual_seed(5)
+    aug = TorchFrames(frames, False, True, 1, motion=True)
+    plain = TorchFrames(frames, False, False, 1, motion=True)
+    mirrored = 0
+    for i in range(12):
+        x, prev, m, y = aug[i]
+        x0, prev0, m0, y0 = plain[i]
+        if not torch.equal(y, y0):
+            mirrored += 1
+            assert torch.equal(m, m0 * torch.tensor([1.0, -1.0, -1.0, 1.0]))
+            assert np.corrcoef(prev.flip(2).flatten(), prev0.flatten())[0, 1] > 0.9
+        else:
+            assert torch.equal(m, m0)
+            assert np.corrcoef(prev.flatten(), prev0.flatten())[0, 1] > 0.9
+    assert 0 < mirrored < 12
+    assert [r.seq for r in frames.rows[4:6]] == [0, 1]
+    assert torch.equal(plain[4][1], plain[4][0])  # a flight's first frame: itself before
+    assert torch.equal(plain[5][1], plain[4][0])
+
+
 def _args(data, out, **kw):
     base = dict(data=[str(data)], out=str(out), discretization="nsid", head="ordinal",
                 model="nsidora", epochs=1, batch=8, lr=2e-3, seed=0, workers=0, bf16=False,
-                max_steps=0, resume=False, quiet=True, init=None, column_weight=0.0)
+                max_steps=0, resume=False, quiet=True, init=None, column_weight=0.0,
+                motion=False)
     base.update(kw)
     return SimpleNamespace(**base)
 
@@ -412,6 +480,28 @@ def test_eval_depth_prints_the_papers_metrics_and_a_json_line(tiny_set, tmp_path
     assert "danger area: accuracy" in text
 
 
+def test_a_motion_input_model_trains_and_is_scored(tmp_path, capsys):
+    import json
+    from groundstation import cli
+    from groundstation.errors import UsageError
+    from groundstation.training.train_depth import train
+    data = tmp_path / "slide"
+    generate(data, ["maps/lab.yaml"], 48, seed=3, clutter=False, slide=0.4)
+    torch.manual_seed(0)
+    out = tmp_path / "motion.pt"
+    train(_args(data, out, epochs=4, motion=True))
+    history = json.loads(torch.load(str(out) + ".state", weights_only=True)["history"])
+    losses = [h["train_loss"] for h in history]
+    assert min(losses[1:]) < losses[0]
+    model, ck = checkpoint.load(out, expect="nsidora")
+    assert ck["config"]["motion"] is True and model.features.pre[0].in_channels == 10
+    assert cli.main(["eval", "depth", "--model", str(out), "--data", str(data), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert 0.0 <= result["decision_rmse_m"] < 10 and result["fps"] > 0
+    assert NSIDORA(out).motion  # the flight hands it the poses (the test below)
+    with pytest.raises(UsageError, match="two-stream model has its own"):
+        train(_args(data, tmp_path / "x.pt", model="two-stream", motion=True))
+
 # ---------------------------------------------------------------------- runtimes
 @pytest.mark.parametrize("backend", ["openvino", "onnx", "torch"])
 def test_every_runtime_gives_the_torch_networks_answer_from_a_bgr_frame(backend):
@@ -434,6 +524,15 @@ def test_every_runtime_gives_the_torch_networks_answer_from_a_bgr_frame(backend)
     assert d.shape == (3,) and np.all(np.isfinite(d))
     small = frames[0][::2, ::2]  # any frame size is resized to the network's input
     assert fd(np.ascontiguousarray(small)).shape == (3,)
+    moving = NSIDORNet(motion=True).eval()  # the previous frame (float) and the motion too
+    motion = np.array([0.4, -0.2, 0.3, 1.1], np.float32)
+    with torch.no_grad():
+        want = moving(to_tensor(frames[1]), to_tensor(frames[0]),
+                      torch.from_numpy(motion)[None])[0].numpy()
+    fdm = FrameDistances(moving, {"motion": True}, backend)
+    got = fdm.raw(frames[1], frames[0], motion)
+    tol = 0.05 * np.abs(want).max() if "bf16" in fdm.backend else 1e-4
+    assert got.shape == (3, 14) and np.abs(got - want).max() <= tol
 
 
 def test_numpy_decoders_take_batches_and_torch_tensors():
@@ -445,3 +544,36 @@ def test_numpy_decoders_take_batches_and_torch_tensors():
     assert d.decode_dorn(torch.ones(14)) == pytest.approx(d.d_high)
     with pytest.raises(ValueError, match="unknown decoder"):
         d.decode(labels, "median")
+
+
+def test_in_flight_the_motion_variant_pairs_frames_a_fifteenth_apart_with_the_poses(tmp_path):
+    from groundstation.channels import Latest
+    from groundstation.errors import PerceptionError
+    from groundstation.perception.nsidora import MOTION_GAP_S
+    from groundstation.training import depth_data
+    from groundstation.types import Pose
+    assert MOTION_GAP_S == pytest.approx(1 / depth_data.FPS)  # the sets' spacing
+    path = tmp_path / "m.pt"
+    checkpoint.save(path, "nsidora", NSIDORNet(15, motion=True), {"model": "nsidora",
+                                                                   "motion": True})
+    model = NSIDORA(path, backend="torch")
+    seen = []
+    model.distances = lambda image, previous, motion: seen.append(
+        (image, previous, motion)) or np.ones(3)
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 255, (160, 256, 3), dtype=np.uint8) for _ in range(4)]
+    with pytest.raises(PerceptionError, match="needs the drone's poses"):
+        model(Frame(0.0, images[0], 0, "test"))
+    poses = Latest("pose")
+    model.watch_poses(poses)
+    for k, t in enumerate((0.0, 1 / 30, 2 / 30, 3 / 30)):  # a 30 fps camera, flying +y
+        poses.value = Pose(t, 1.0, 2.0 + 0.5 * t, 0.8, 90.0 + 30.0 * t, 0.0, 0.5, 0)
+        d = model(Frame(t, images[k], k, "test"))
+        assert d.t == t
+    (i0, p0, m0), (i1, p1, m1), (i2, p2, m2), (i3, p3, m3) = seen
+    assert p0 is i0 and p1 is i1  # nothing 1/15 s before yet: the frame twice, no motion
+    assert m1.tolist() == pytest.approx([0, 0, 0, 0.8])
+    assert p2 is images[0] and p3 is images[1]  # two frames back at 30 fps
+    yaw1 = math.radians(91.0)  # speeds in the earlier frame's heading
+    assert m3 == pytest.approx([0.5 * math.sin(yaw1), 0.5 * math.cos(yaw1),
+                                math.radians(30.0), 0.8], abs=1e-4)

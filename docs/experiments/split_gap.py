@@ -23,17 +23,22 @@ class Subset:
 
     def __init__(self, frames: DepthFrames, n: int):
         self.frames = frames
-        self.pick = np.arange(0, len(frames), max(1, len(frames) // n))[:n]
-        self.labels = frames.labels[self.pick]
+        self.pick = [int(i) for i in np.arange(0, len(frames), max(1, len(frames) // n))[:n]]
+        self.n, self.labels = len(self.pick), frames.labels[self.pick]
 
     def __len__(self) -> int:
-        return len(self.pick)
+        return self.n
 
     def image(self, i: int) -> np.ndarray:
-        return self.frames.image(int(self.pick[i]))
+        return self.frames.image(self.pick[i])
 
     def previous(self, i: int) -> int:
-        return i
+        """The previous frame, picked too (past the subset's own indices)."""
+        self.pick.append(self.frames.previous(self.pick[i]))
+        return len(self.pick) - 1
+
+    def motion(self, i: int) -> np.ndarray:
+        return self.frames.motion(self.pick[i])
 
 
 def main() -> None:

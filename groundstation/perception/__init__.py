@@ -25,6 +25,14 @@ class ObstacleModel(abc.ABC):
     def __call__(self, frame: Frame) -> WindowDistances:
         """The three window distances seen in ``frame``, stamped with its capture time."""
 
+    def watch_poses(self, poses) -> None:
+        """Hand the model the drone's state-estimate channel (``Latest[Pose]``), for models
+        that read the drone's own motion (NSIDORA's motion variant); a wrapper hands it on to
+        the model it wraps."""
+        inner = getattr(self, "model", None)
+        if isinstance(inner, ObstacleModel):
+            inner.watch_poses(poses)
+
 
 class WithCue(ObstacleModel):
     """``model``'s distances, with one more field (``field``) stamped from the same frame by

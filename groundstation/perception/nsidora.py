@@ -11,6 +11,13 @@ a frame say little about where in a window the near thing is; eight say more. Me
 leaves the windows' accuracy where it was (docs/results-depth.md, round 11). The flight's
 graph (``forward(x)``) is the paper's either way.
 
+``motion=True`` is our second variant, not the paper's: the network also sees the previous
+frame (1/15 s earlier) and the drone's own motion between the two and its height
+(``MOTION``: what the flight's state estimate knows), stacked under the frame as 3 + 4 more
+input channels. One frame cannot tell a wall filling the view at 0.3 m from one at 0.6 m
+(the floor line is out of view, textures come in any size); the growth of that wall between
+two frames, given how far the drone moved, can. The rest of the network is the paper's.
+
 Two-stream (Kouris & Bouganis, IROS 2018, as we build it): an appearance stream (ResNet-8 on
 the current frame) and a motion stream (ResNet-8 on the dense optical flow from the previous
 frame to the current one, Farnebäck, as magnitude/angle/grey), their features concatenated
@@ -19,6 +26,7 @@ is part of what it costs per frame.
 """
 from __future__ import annotations
 
+import collections
 import math
 from pathlib import Path
 
@@ -33,6 +41,26 @@ from .discretization import Discretization
 from .windows import WINDOWS
 
 INPUT_HW = (160, 256)
+# The motion-input variant's extra scalars, in this order, and how they are scaled into
+# input planes of about unit size (value × scale + shift).
+MOTION = ("forward_mps", "left_mps", "yaw_rate_rad_s", "height_m")
+_MOTION_SCALE, _MOTION_SHIFT = (2.0, 2.0, 1.0, 2.0), (0.0, 0.0, 0.0, -2.0)
+MOTION_GAP_S = 1.0 / 15.0  # the frames' spacing in the training sets (depth_data.FPS)
+
+
+def camera_motion(before, after, dt: float) -> np.ndarray:
+    """``MOTION`` from two poses (x, y, z in m, yaw in degrees counter-clockwise) ``dt``
+    seconds apart: the speeds in the first pose's heading, the turn the short way round, the
+    later height. Zero motion where ``dt`` is not positive."""
+    x0, y0, _, yaw0 = before
+    x1, y1, z1, yaw1 = after
+    if dt <= 0:
+        return np.array([0.0, 0.0, 0.0, z1], np.float32)
+    dx, dy = x1 - x0, y1 - y0
+    c, s = math.cos(math.radians(yaw0)), math.sin(math.radians(yaw0))
+    turn = math.remainder(math.radians(yaw1 - yaw0), math.tau)
+    return np.array([(dx * c + dy * s) / dt, (-dx * s + dy * c) / dt, turn / dt, z1],
+                    np.float32)
 
 
 class ResidualBlock(nn.Module):
@@ -95,19 +123,26 @@ class CoralBlock(nn.Module):
 
 
 class NSIDORNet(nn.Module):
-    def __init__(self, K: int = 15, head: str = "ordinal", columns: bool = False):
+    def __init__(self, K: int = 15, head: str = "ordinal", columns: bool = False,
+                 motion: bool = False):
         super().__init__()
         if head not in ("ordinal", "coral"):
             raise ValueError("head must be ordinal or coral")
-        self.K, self.head = K, head
-        self.features = ResNet8(3)
+        self.K, self.head, self.motion = K, head, motion
+        self.features = ResNet8(3 + 3 + len(MOTION) if motion else 3)
         block = OrdinalBlock if head == "ordinal" else CoralBlock
         self.heads = nn.ModuleList(block(128 * 5 * 4, K - 1) for _ in WINDOWS)
         self.column_head = OrdinalBlock(128 * 5, K - 1) if columns else None
 
-    def forward(self, x, columns: bool = False):
+    def forward(self, x, previous=None, motion=None, columns: bool = False):
         """x: B×3×160×256 in [0, 1] → logits B×3×(K−1) (windows left, centre, right); with
-        ``columns`` also the column head's, B×8×(K−1) (left to right)."""
+        ``columns`` also the column head's, B×8×(K−1) (left to right). The motion variant
+        also takes the previous frame (B×3×160×256) and ``motion`` (B×4, ``MOTION``)."""
+        if self.motion:
+            scale = motion.new_tensor(_MOTION_SCALE)
+            shift = motion.new_tensor(_MOTION_SHIFT)
+            planes = (motion * scale + shift)[:, :, None, None].expand(-1, -1, *x.shape[2:])
+            x = torch.cat([x, previous, planes.to(x.dtype)], dim=1)
         a = self.features(x)
         windows = torch.stack([h(a[:, :, :, c0:c1].flatten(1))
                                for h, (c0, c1) in zip(self.heads, WINDOWS)], dim=1)
@@ -163,7 +198,7 @@ def build(config: dict) -> nn.Module:
     if config.get("model", "nsidora") == "two-stream":
         return TwoStreamNet()
     return NSIDORNet(int(config.get("K", 15)), config.get("head", "ordinal"),
-                     bool(config.get("columns", False)))
+                     bool(config.get("columns", False)), bool(config.get("motion", False)))
 
 
 def discretization_of(config: dict) -> Discretization:
@@ -196,22 +231,35 @@ class FrameDistances:
                  decoder: str | None = None):
         from . import runtime
         self.kind = config.get("model", "nsidora")
+        self.motion = bool(config.get("motion", False))
         self.disc = discretization_of(config)
         self.decoder = decoder or ("coral" if config.get("head") == "coral" else "penalty")
         examples = (torch.zeros(1, 3, *INPUT_HW),) * (2 if self.kind == "two-stream" else 1)
+        if self.motion:
+            examples += (torch.zeros(1, 3, *INPUT_HW), torch.zeros(1, len(MOTION)))
         self._run, self.backend = runtime.compile(model, examples, backend, threads)
 
-    def raw(self, bgr: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
-        """The network's output for one frame: 3 log-distances, or 3×(K−1) logits."""
+    def raw(self, bgr: np.ndarray, previous: np.ndarray | None = None,
+            motion=None) -> np.ndarray:
+        """The network's output for one frame: 3 log-distances, or 3×(K−1) logits. The
+        motion variant takes the previous frame and ``motion`` (``MOTION``) too; without them
+        it sees the drone hovering at 1 m (the same frame twice, no motion)."""
         bgr = _input_sized(bgr)
+        if self.motion:
+            prev = bgr if previous is None else _input_sized(previous)
+            m = np.array([[0.0, 0.0, 0.0, 1.0]], np.float32)
+            if motion is not None:
+                m[0] = motion
+            return self._run(bgr, cv2.dnn.blobFromImage(prev, 1 / 255.0, swapRB=True), m)[0]
         if self.kind != "two-stream":
             return self._run(bgr)[0]
         prev = bgr if previous is None else _input_sized(previous)
         flow = np.ascontiguousarray(flow_input(prev, bgr).transpose(2, 0, 1)[None])
         return self._run(bgr, flow)[0]
 
-    def __call__(self, bgr: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
-        out = self.raw(bgr, previous)
+    def __call__(self, bgr: np.ndarray, previous: np.ndarray | None = None,
+                 motion=None) -> np.ndarray:
+        out = self.raw(bgr, previous, motion)
         if self.kind == "two-stream":
             return np.exp(out) - self.disc.delta
         return self.disc.decode(1.0 / (1.0 + np.exp(-out)), self.decoder)
@@ -232,6 +280,35 @@ class NSIDORA(ObstacleModel):
         self.disc, self.decoder = self.distances.disc, self.distances.decoder
         self.backend = self.distances.backend
         self.name = f"nsidora:{Path(str(path)).name}"
+        self.motion = self.distances.motion
+        self._poses = None
+        self._seen: collections.deque = collections.deque(maxlen=12)  # (t, image, pose)
+
+    def watch_poses(self, poses) -> None:
+        """The motion variant takes the drone's own motion from ``poses`` (the flight's
+        state-estimate channel, read from the inference thread: one attribute read)."""
+        self._poses = poses
+
+    def _before(self, frame):
+        """The motion variant's previous frame and motion: the frame seen nearest
+        ``MOTION_GAP_S`` before this one (0.75–1.5 times that: the spacing it was trained
+        on), and the state estimate's change between the two; with none, this frame twice and
+        no motion, as a flight's first frame was in training."""
+        if self._poses is None:
+            from ..errors import PerceptionError
+            raise PerceptionError(f"{self.name}: a motion-input model needs the drone's poses "
+                                  f"(watch_poses); fly on a single-frame model")
+        pose = self._poses.value
+        if pose is None:
+            return frame.image, None
+        now = (pose.x, pose.y, pose.z, pose.yaw)
+        earlier = [s for s in self._seen
+                   if 0.75 * MOTION_GAP_S <= frame.t - s[0] <= 1.5 * MOTION_GAP_S]
+        self._seen.append((frame.t, frame.image, now))
+        if not earlier:
+            return frame.image, camera_motion(now, now, 0.0)  # hovering, as far as it knows
+        t0, image0, pose0 = min(earlier, key=lambda s: abs(frame.t - MOTION_GAP_S - s[0]))
+        return image0, camera_motion(pose0, now, frame.t - t0)
 
     def probabilities(self, bgr: np.ndarray) -> np.ndarray:
         """3×(K−1) probabilities P(y ≥ D_k) of the left, centre and right windows."""
@@ -239,5 +316,6 @@ class NSIDORA(ObstacleModel):
 
     def __call__(self, frame):
         from ..types import WindowDistances
-        left, centre, right = (float(v) for v in self.distances(frame.image))
+        before = self._before(frame) if self.motion else ()
+        left, centre, right = (float(v) for v in self.distances(frame.image, *before))
         return WindowDistances(frame.t, left, centre, right, "nsidora")

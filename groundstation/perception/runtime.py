@@ -96,8 +96,9 @@ def _torch(model, examples, threads):
     def run(frame, *rest):
         if torch.get_num_threads() != threads:
             torch.set_num_threads(threads)  # the render and capture threads need cores
-        xs = [torch.from_numpy(a).contiguous(memory_format=torch.channels_last)
-              for a in (_bgr_to_nchw(frame), *rest)]
+        xs = [torch.from_numpy(a) for a in (_bgr_to_nchw(frame), *rest)]
+        xs = [x.contiguous(memory_format=torch.channels_last) if x.dim() == 4 else x
+              for x in xs]
         with torch.inference_mode():
             return model(*xs).numpy()
     return run, "torch"

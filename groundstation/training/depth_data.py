@@ -177,7 +177,7 @@ def facing_box_pose(m, world, rng, level: float = 0.0) -> tuple[float, float, fl
 def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
              world_seeds_per_map: int = 8, clutter: bool = True,
              frames_per_flight: int = FRAMES_PER_FLIGHT, facing_boxes: float = 0.0,
-             level_boxes: float = 0.0, facing_people: float = 0.0) -> int:
+             level_boxes: float = 0.0, facing_people: float = 0.0, slide: float = 0.0) -> int:
     """Render ``frames`` frames into ``out`` (resumable: existing rows are kept and the count
     continues), ``frames_per_flight`` consecutive frames a flight; the building and its look
     change every ``4 × FRAMES_PER_FLIGHT`` frames or 4 flights, whichever is more (building a
@@ -188,7 +188,9 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
     ``level_boxes``: the fraction of those with the camera near the box's top, where the
     labels (rays over the drone's body height) say near or clear by a few centimetres.
     ``facing_people``: the fraction of flights that start 0.1–1.4 m from a person, anywhere
-    across the view (see ``_facing_person_pose``).
+    across the view (see ``_facing_person_pose``). ``slide`` (m/s): each flight also
+    drifts sideways at a speed drawn from ±``slide``, as the drone does when it sidesteps an
+    obstacle (0: along the heading only, as every set before the fifty-fourth session).
     Returns the number of frames in the set."""
     from ..sim.camera import Artefacts
     from ..sim.world import MapWorld
@@ -235,6 +237,7 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
                 pose = facing_box_pose(m, world, rng, level_boxes)
             x, y, z, yaw = pose or free_pose(m, world, rng)
             speed, yaw_rate = rng.uniform(0.0, 0.8), rng.normal(0, 30)
+            sideways = float(rng.uniform(-slide, slide)) if slide else 0.0  # older sets' draws kept
             drawn = float(rng.uniform(0, 60))  # drawn anyway: sets made without people
             t0 = drawn if t0 is None else t0      # facing keep their random stream
             for k in range(min(frames_per_flight, frames - done)):
@@ -256,10 +259,11 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
                 done += 1
                 if progress:
                     progress(1)
-                nx = x + speed / FPS * math.cos(math.radians(yaw))
-                ny = y + speed / FPS * math.sin(math.radians(yaw))
+                c, s_ = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
+                nx = x + speed / FPS * c - sideways / FPS * s_  # as before when not sliding
+                ny = y + speed / FPS * s_ + sideways / FPS * c
                 if not m.is_free(nx, ny, margin=0.12):
-                    speed = 0.0
+                    speed = sideways = 0.0
                 else:
                     x, y = nx, ny
                 yaw += yaw_rate / FPS
@@ -270,7 +274,7 @@ def generate(out: Path, maps: list[str], frames: int, seed: int, progress=None,
     info = {"frames": done, "maps": maps, "seed": seed,
             "fields": FIELDS + (COLUMN_FIELDS if with_columns else ()),
             "flight_frames": frames_per_flight, "facing_boxes": facing_boxes,
-            "level_boxes": level_boxes, "facing_people": facing_people,
+            "level_boxes": level_boxes, "facing_people": facing_people, "slide": slide,
             "labels": "body band"}
     (out / "info.json").write_text(json.dumps(info, indent=1))
     return done
@@ -443,6 +447,15 @@ class DepthFrames:
         """Index of the frame before ``i`` in its flight (itself for the first)."""
         r = self.rows[i]
         return self._index.get((r.flight, r.seq - 1), i)
+
+    def motion(self, i: int) -> np.ndarray:
+        """The camera's motion from the previous frame to ``i`` and its height, as the
+        motion-input model takes them (``perception.nsidora.MOTION``): forward and leftward
+        speed (m/s, in the previous frame's heading), yaw rate (rad/s, left positive) and
+        height (m); zero motion for a flight's first frame (its previous is itself)."""
+        from ..perception.nsidora import camera_motion
+        r, p = self.rows[i], self.rows[self.previous(i)]
+        return camera_motion((p.x, p.y, p.z, p.yaw), (r.x, r.y, r.z, r.yaw), r.t - p.t)
 
 
 def workers() -> int:

@@ -56,8 +56,9 @@ def predict(net: FrameDistances, frames: DepthFrames, kind: str = "nsidora") -> 
     """The three window distances of every frame, one at a time as in flight (N, 3)."""
     preds = np.empty((len(frames), 3), np.float32)
     for i in range(len(frames)):
-        previous = frames.image(frames.previous(i)) if kind == "two-stream" else None
-        preds[i] = net(frames.image(i), previous)
+        previous = frames.image(frames.previous(i)) \
+            if kind == "two-stream" or net.motion else None
+        preds[i] = net(frames.image(i), previous, frames.motion(i) if net.motion else None)
     return preds
 
 

@@ -32,14 +32,16 @@ from .depth_metrics import evaluate_predictions
 
 
 class TorchFrames(Dataset):
-    """(image, [flow,] distances) samples, the distances the three windows' then the
-    ``COLUMNS`` columns' (NaN where the set has none); ``augment`` mirrors (reversing both),
-    jitters brightness and contrast and casts a colour (a gain per channel: white balance
-    differs from camera to camera and room to room)."""
+    """(image, [flow | previous image, motion,] distances) samples, the distances the three
+    windows' then the ``COLUMNS`` columns' (NaN where the set has none); ``augment`` mirrors
+    (reversing both, and the motion's sideways speed and yaw rate), jitters brightness and
+    contrast and casts a colour (a gain per channel: white balance differs from camera to
+    camera and room to room; a frame and its previous alike)."""
 
-    def __init__(self, frames: DepthFrames, two_stream: bool, augment: bool, seed: int):
+    def __init__(self, frames: DepthFrames, two_stream: bool, augment: bool, seed: int,
+                 motion: bool = False):
         self.frames, self.two_stream, self.augment = frames, two_stream, augment
-        self.seed = seed
+        self.seed, self.motion = seed, motion
         self._rng = None
 
     def __len__(self):
@@ -58,6 +60,8 @@ class TorchFrames(Dataset):
         y = np.concatenate([self.frames.labels[i], self.frames.columns[i]])
         flow = flow_input(self.frames.image(self.frames.previous(i)), img) \
             if self.two_stream else None
+        prev = self.frames.image(self.frames.previous(i)) if self.motion else None
+        motion = self.frames.motion(i) if self.motion else None
         if rng is not None:
             if rng.random() < 0.5:
                 img = img[:, ::-1]
@@ -65,15 +69,27 @@ class TorchFrames(Dataset):
                 if flow is not None:
                     flow = flow[:, ::-1].copy()
                     flow[..., 1] = (0.5 - flow[..., 1]) % 1.0  # the flow's angle mirrors too
+                if prev is not None:
+                    prev = prev[:, ::-1]
+                    motion = motion * np.array([1, -1, -1, 1], np.float32)
             gain = rng.uniform(0.75, 1.25) * rng.uniform(0.9, 1.1, 3).astype(np.float32)
-            img = np.clip(img.astype(np.float32) * gain + rng.uniform(-20, 20), 0, 255)
-        x = torch.from_numpy(np.ascontiguousarray(img[:, :, ::-1]).astype(np.float32) / 255.0
-                             ).permute(2, 0, 1)
-        out = [x]
+            offset = rng.uniform(-20, 20)
+            img = np.clip(img.astype(np.float32) * gain + offset, 0, 255)
+            if prev is not None:
+                prev = np.clip(prev.astype(np.float32) * gain + offset, 0, 255)
+        out = [_chw(img)]
         if flow is not None:
             out.append(torch.from_numpy(np.ascontiguousarray(flow)).permute(2, 0, 1))
+        if prev is not None:
+            out += [_chw(prev), torch.from_numpy(motion)]
         out.append(torch.from_numpy(y))
         return tuple(out)
+
+
+def _chw(bgr: np.ndarray) -> torch.Tensor:
+    """H×W×3 BGR (0–255) → 3×H×W RGB float in [0, 1]."""
+    return torch.from_numpy(np.ascontiguousarray(bgr[:, :, ::-1]).astype(np.float32) / 255.0
+                            ).permute(2, 0, 1)
 
 
 def _setup_distributed() -> tuple[int, int]:
@@ -88,7 +104,7 @@ def predict(model, batch, disc: Discretization, kind: str, decoder: str = "penal
     if kind == "two-stream":
         out = model(batch[0], batch[1])
         return torch.exp(out) - disc.delta, None
-    probs = torch.sigmoid(model(batch[0]))
+    probs = torch.sigmoid(model(*batch))
     d = torch.from_numpy(disc.decode(probs.numpy(), decoder))
     return d, probs
 
@@ -116,13 +132,19 @@ def train(args) -> dict:
               "discretization": {"strategy": disc.strategy, "K": disc.K, "d_low": disc.d_low,
                                  "d_high": disc.d_high, "D0": disc.D0, "DK": disc.DK}}
     column_weight = args.column_weight
+    motion = bool(getattr(args, "motion", False))
+    if motion:
+        if kind == "two-stream":
+            raise UsageError("--motion gives NSIDOR-Net the previous frame and the drone's "
+                             "motion; the two-stream model has its own: leave it out")
+        config["motion"] = True
     if column_weight:
         if kind == "two-stream":
             raise UsageError("--column-weight teaches NSIDOR-Net's column head; the two-stream "
                              "model has none: leave it out")
         config["columns"] = True
     model = TwoStreamNet() if kind == "two-stream" else NSIDORNet(disc.K, args.head,
-                                                                  bool(column_weight))
+                                                                  bool(column_weight), motion)
     if args.init:
         init_from(model, args.init, config,
                   "pass the matching --model/--head/--discretization")
@@ -139,7 +161,7 @@ def train(args) -> dict:
                          f"or leave --column-weight out")
     if args.max_steps:
         train_set.keep_first(args.max_steps * args.batch * world)
-    ds = TorchFrames(train_set, kind == "two-stream", True, args.seed)
+    ds = TorchFrames(train_set, kind == "two-stream", True, args.seed, motion)
     sampler = DistributedSampler(ds, world, rank, shuffle=True, seed=args.seed) \
         if world > 1 else None
     loader = DataLoader(ds, batch_size=args.batch, shuffle=sampler is None, sampler=sampler,
@@ -182,8 +204,10 @@ def train(args) -> dict:
                         reduction="none")
                     loss = (err * known).sum() / known.sum().clamp(min=1)
                 else:
-                    x = batch[0].contiguous(memory_format=torch.channels_last)
-                    logits, col_logits = net(x, columns=True) if column_weight else (net(x), None)
+                    x = [b.contiguous(memory_format=torch.channels_last) if b.dim() == 4
+                         else b for b in batch[:-1]]
+                    logits, col_logits = net(*x, columns=True) if column_weight \
+                        else (net(*x), None)
                     loss = ordinal_loss(logits.float(), torch.from_numpy(disc.targets(y.numpy())),
                                         known)
                     if col_logits is not None:  # the column head's, beside the windows'
@@ -232,11 +256,12 @@ def train(args) -> dict:
 @torch.inference_mode()
 def validate(model, frames: DepthFrames, disc, kind, args) -> dict:
     model.eval()
-    ds = TorchFrames(frames, kind == "two-stream", False, 0)
+    ds = TorchFrames(frames, kind == "two-stream", False, 0, getattr(model, "motion", False))
     loader = DataLoader(ds, batch_size=64, num_workers=0)
     preds, trues = [], []
     for batch in loader:
-        inputs = [b.contiguous(memory_format=torch.channels_last) for b in batch[:-1]]
+        inputs = [b.contiguous(memory_format=torch.channels_last) if b.dim() == 4 else b
+                  for b in batch[:-1]]
         d, _ = predict(model, inputs, disc, kind,
                        "coral" if getattr(args, "head", "ordinal") == "coral" else "penalty")
         preds.append(d.numpy())
