@@ -240,7 +240,9 @@ async def airborne(drone: Drone, uri: str, camera: FrameSource, model: ObstacleM
                 model = WithRanges(model, drone.telemetry.ranges_channel, hfov_deg)
                 progress("Multi-ranger deck: its front, left and right ranges bound the "
                          "obstacle distances")
-            model.watch_poses(drone.telemetry.pose_channel)
+            watch = getattr(model, "watch_poses", None)  # a duck-typed model may lack it
+            if watch is not None:
+                watch(drone.telemetry.pose_channel)
             await camera.start()
             distances: Latest[WindowDistances] = Latest("distances")
             tasks.append(asyncio.create_task(

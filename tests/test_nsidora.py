@@ -549,6 +549,7 @@ def test_numpy_decoders_take_batches_and_torch_tensors():
 def test_in_flight_the_motion_variant_pairs_frames_a_fifteenth_apart_with_the_poses(tmp_path):
     from groundstation.channels import Latest
     from groundstation.errors import PerceptionError
+    from groundstation.perception import WithCue
     from groundstation.perception.nsidora import MOTION_GAP_S
     from groundstation.training import depth_data
     from groundstation.types import Pose
@@ -565,7 +566,11 @@ def test_in_flight_the_motion_variant_pairs_frames_a_fifteenth_apart_with_the_po
     with pytest.raises(PerceptionError, match="needs the drone's poses"):
         model(Frame(0.0, images[0], 0, "test"))
     poses = Latest("pose")
-    model.watch_poses(poses)
+    WithCue(model, cue=None).watch_poses(poses)  # a wrapper hands the poses on
+
+    class Plain:  # a user's own duck-typed model has no watch_poses: nothing to hand on
+        name, threaded, exact = "plain", False, False
+    WithCue(Plain(), cue=None).watch_poses(poses)
     for k, t in enumerate((0.0, 1 / 30, 2 / 30, 3 / 30)):  # a 30 fps camera, flying +y
         poses.value = Pose(t, 1.0, 2.0 + 0.5 * t, 0.8, 90.0 + 30.0 * t, 0.0, 0.5, 0)
         d = model(Frame(t, images[k], k, "test"))

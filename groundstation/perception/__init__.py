@@ -29,9 +29,9 @@ class ObstacleModel(abc.ABC):
         """Hand the model the drone's state-estimate channel (``Latest[Pose]``), for models
         that read the drone's own motion (NSIDORA's motion variant); a wrapper hands it on to
         the model it wraps."""
-        inner = getattr(self, "model", None)
-        if isinstance(inner, ObstacleModel):
-            inner.watch_poses(poses)
+        watch = getattr(getattr(self, "model", None), "watch_poses", None)
+        if watch is not None:  # a duck-typed model of a user's own may have none
+            watch(poses)
 
 
 class WithCue(ObstacleModel):

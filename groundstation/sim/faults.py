@@ -21,6 +21,7 @@ import re
 from dataclasses import dataclass, replace
 
 from ..errors import UsageError
+from ..perception import ObstacleModel
 from ..types import WindowDistances
 
 VALID = ("link-loss@Ts[+Ds]", "packet-loss=P%", "latency=Nms", "camera-freeze@Ts",
@@ -65,7 +66,7 @@ def parse(spec: str) -> Fault:
     raise UsageError(f"--inject {spec!r} is not a fault I know; valid: {', '.join(VALID)}")
 
 
-class NanModel:
+class NanModel(ObstacleModel):
     """Wraps an obstacle model: NaN from ``broken`` on."""
 
     def __init__(self, model):
