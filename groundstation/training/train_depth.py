@@ -86,6 +86,12 @@ class TorchFrames(Dataset):
         return tuple(out)
 
 
+def _inputs(batch) -> list[torch.Tensor]:
+    """A batch's network inputs (all but the labels), the pictures channels-last."""
+    return [b.contiguous(memory_format=torch.channels_last) if b.dim() == 4 else b
+            for b in batch[:-1]]
+
+
 def _chw(bgr: np.ndarray) -> torch.Tensor:
     """H×W×3 BGR (0–255) → 3×H×W RGB float in [0, 1]."""
     return torch.from_numpy(np.ascontiguousarray(bgr[:, :, ::-1]).astype(np.float32) / 255.0
@@ -197,15 +203,13 @@ def train(args) -> dict:
             y, known = y_all[:, :3], known_all[:, :3]
             with torch.autocast(device, dtype=torch.bfloat16, enabled=args.bf16):
                 if kind == "two-stream":
-                    out_ = net(batch[0].contiguous(memory_format=torch.channels_last),
-                               batch[1].contiguous(memory_format=torch.channels_last)).float()
+                    out_ = net(*_inputs(batch)).float()
                     err = torch.nn.functional.smooth_l1_loss(
                         out_, torch.log(y.clamp(disc.D0, disc.DK) + disc.delta),
                         reduction="none")
                     loss = (err * known).sum() / known.sum().clamp(min=1)
                 else:
-                    x = [b.contiguous(memory_format=torch.channels_last) if b.dim() == 4
-                         else b for b in batch[:-1]]
+                    x = _inputs(batch)
                     logits, col_logits = net(*x, columns=True) if column_weight \
                         else (net(*x), None)
                     loss = ordinal_loss(logits.float(), torch.from_numpy(disc.targets(y.numpy())),
@@ -260,8 +264,7 @@ def validate(model, frames: DepthFrames, disc, kind, args) -> dict:
     loader = DataLoader(ds, batch_size=64, num_workers=0)
     preds, trues = [], []
     for batch in loader:
-        inputs = [b.contiguous(memory_format=torch.channels_last) if b.dim() == 4 else b
-                  for b in batch[:-1]]
+        inputs = _inputs(batch)
         d, _ = predict(model, inputs, disc, kind,
                        "coral" if getattr(args, "head", "ordinal") == "coral" else "penalty")
         preds.append(d.numpy())
