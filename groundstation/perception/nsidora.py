@@ -245,15 +245,14 @@ class FrameDistances:
         motion variant takes the previous frame and ``motion`` (``MOTION``) too; without them
         it sees the drone hovering at 1 m (the same frame twice, no motion)."""
         bgr = _input_sized(bgr)
+        if self.kind != "two-stream" and not self.motion:
+            return self._run(bgr)[0]
+        prev = bgr if previous is None else _input_sized(previous)
         if self.motion:
-            prev = bgr if previous is None else _input_sized(previous)
             m = np.array([[0.0, 0.0, 0.0, 1.0]], np.float32)
             if motion is not None:
                 m[0] = motion
             return self._run(bgr, cv2.dnn.blobFromImage(prev, 1 / 255.0, swapRB=True), m)[0]
-        if self.kind != "two-stream":
-            return self._run(bgr)[0]
-        prev = bgr if previous is None else _input_sized(previous)
         flow = np.ascontiguousarray(flow_input(prev, bgr).transpose(2, 0, 1)[None])
         return self._run(bgr, flow)[0]
 

@@ -58,9 +58,10 @@ class TorchFrames(Dataset):
         rng = self.rng() if self.augment else None
         img = self.frames.image(i)
         y = np.concatenate([self.frames.labels[i], self.frames.columns[i]])
-        flow = flow_input(self.frames.image(self.frames.previous(i)), img) \
-            if self.two_stream else None
-        prev = self.frames.image(self.frames.previous(i)) if self.motion else None
+        before = self.frames.image(self.frames.previous(i)) \
+            if self.two_stream or self.motion else None
+        flow = flow_input(before, img) if self.two_stream else None
+        prev = before if self.motion else None
         motion = self.frames.motion(i) if self.motion else None
         if rng is not None:
             if rng.random() < 0.5:
@@ -108,8 +109,7 @@ def _setup_distributed() -> tuple[int, int]:
 def predict(model, batch, disc: Discretization, kind: str, decoder: str = "penalty"):
     """Distances (B×3, metres) and, for ordinal models, the probabilities (B×3×(K−1))."""
     if kind == "two-stream":
-        out = model(batch[0], batch[1])
-        return torch.exp(out) - disc.delta, None
+        return torch.exp(model(*batch)) - disc.delta, None
     probs = torch.sigmoid(model(*batch))
     d = torch.from_numpy(disc.decode(probs.numpy(), decoder))
     return d, probs
@@ -138,7 +138,7 @@ def train(args) -> dict:
               "discretization": {"strategy": disc.strategy, "K": disc.K, "d_low": disc.d_low,
                                  "d_high": disc.d_high, "D0": disc.D0, "DK": disc.DK}}
     column_weight = args.column_weight
-    motion = bool(getattr(args, "motion", False))
+    motion = args.motion
     if motion:
         if kind == "two-stream":
             raise UsageError("--motion gives NSIDOR-Net the previous frame and the drone's "
@@ -260,7 +260,9 @@ def train(args) -> dict:
 @torch.inference_mode()
 def validate(model, frames: DepthFrames, disc, kind, args) -> dict:
     model.eval()
-    ds = TorchFrames(frames, kind == "two-stream", False, 0, getattr(model, "motion", False))
+    # (TwoStreamNet's ``motion`` is its motion stream, not this flag)
+    ds = TorchFrames(frames, kind == "two-stream", False, 0,
+                     kind != "two-stream" and model.motion)
     loader = DataLoader(ds, batch_size=64, num_workers=0)
     preds, trues = [], []
     for batch in loader:
