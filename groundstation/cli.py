@@ -1499,6 +1499,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="our variant, not the paper's: NSIDOR-Net also sees the previous "
                              "frame and the drone's motion and height between the two (the "
                              "set's poses; in flight, the state estimate's)")
+    tdepth.add_argument("--fine", action="store_true",
+                        help="our variant, not the paper's: NSIDOR-Net's last residual block "
+                             "keeps its resolution (128×10×16 features, dilated), for near "
+                             "things at a window's edge")
+    tdepth.add_argument("--width", type=_positive_int, default=1, metavar="W",
+                        help="our variant, not the paper's: every layer of NSIDOR-Net W times "
+                             "as many channels (default 1, the paper's ResNet-8)")
     tdepth.add_argument("--workers", type=int, default=None,
                         help="data loader processes (default: 1, or 0 where each process has "
                              "one core, as under torchrun on 2 cores: the loader then only "

@@ -129,6 +129,46 @@ def test_the_column_head_reads_each_feature_map_column_and_leaves_the_flights_gr
     assert NSIDORNet(15).column_head is None  # off unless asked for: shipped shapes unchanged
 
 
+def test_the_fine_variant_keeps_twice_the_columns_and_each_window_reads_only_its_own():
+    torch.manual_seed(0)
+    net = NSIDORNet(15, fine=True).eval()
+    x = torch.rand(2, 3, 160, 256)
+    with torch.no_grad():
+        a = net.features(x)
+        assert a.shape == (2, 128, 10, 16)  # the last block undivided
+        out = net(x)
+        assert out.shape == (2, 3, 14)
+        assert all(h.fc.in_features == 128 * 10 * 8 for h in net.heads)
+        windows = lambda a: torch.stack([h(a[:, :, :, 2 * c0:2 * c1].flatten(1))  # noqa: E731
+                                         for h, (c0, c1) in zip(net.heads, WINDOWS)], dim=1)
+        assert torch.allclose(windows(a), out, atol=1e-6)
+        b = a.clone()
+        b[:, :, :, 15] += 1.0  # the rightmost fine column: the right window's alone
+        moved = (windows(b) - out).abs().amax(dim=(0, 2))
+    assert moved[2] > 0 and torch.all(moved[:2] == 0)
+    assert NSIDORNet(15).features.blocks[2].conv1.stride == (2, 2)  # the paper's, unless asked
+    with pytest.raises(ValueError, match="column head"):
+        NSIDORNet(15, columns=True, fine=True)
+
+
+def test_a_wider_net_keeps_the_papers_windows_and_loads_back_as_saved(tmp_path):
+    torch.manual_seed(0)
+    net = NSIDORNet(15, width=2).eval()
+    x = torch.rand(2, 3, 160, 256)
+    with torch.no_grad():
+        assert net.features(x).shape == (2, 256, 5, 8)  # twice the channels, the same grid
+        want = net(x)
+    assert want.shape == (2, 3, 14)
+    assert all(h.fc.in_features == 256 * 5 * 4 for h in net.heads)
+    path = tmp_path / "wide.pt"
+    checkpoint.save(path, "nsidora", net, {"model": "nsidora", "K": 15, "width": 2})
+    back, _ = checkpoint.load(path, expect="nsidora")
+    with torch.no_grad():
+        assert torch.equal(back.eval()(x), want)
+    with pytest.raises(ValueError, match="width"):
+        NSIDORNet(15, width=0)
+
+
 def test_coral_head_is_rank_consistent():
     head = CoralBlock(10, 14)
     with torch.no_grad():
@@ -351,7 +391,7 @@ def _args(data, out, **kw):
     base = dict(data=[str(data)], out=str(out), discretization="nsid", head="ordinal",
                 model="nsidora", epochs=1, batch=8, lr=2e-3, seed=0, workers=0, bf16=False,
                 max_steps=0, resume=False, quiet=True, init=None, column_weight=0.0,
-                motion=False)
+                motion=False, fine=False, width=1)
     base.update(kw)
     return SimpleNamespace(**base)
 
@@ -501,6 +541,29 @@ def test_a_motion_input_model_trains_and_is_scored(tmp_path, capsys):
     assert NSIDORA(out).motion  # the flight hands it the poses (the test below)
     with pytest.raises(UsageError, match="two-stream model has its own"):
         train(_args(data, tmp_path / "x.pt", model="two-stream", motion=True))
+
+def test_a_fine_model_trains_is_scored_and_flies_the_papers_interface(tiny_set, tmp_path, capsys):
+    import json
+    from groundstation import cli
+    from groundstation.errors import UsageError
+    from groundstation.training.train_depth import train
+    torch.manual_seed(0)
+    out = tmp_path / "fine.pt"
+    train(_args(tiny_set, out, epochs=4, fine=True))
+    history = json.loads(torch.load(str(out) + ".state", weights_only=True)["history"])
+    losses = [h["train_loss"] for h in history]
+    assert min(losses[1:]) < losses[0]
+    model, ck = checkpoint.load(out, expect="nsidora")
+    assert ck["config"]["fine"] is True and model.fine
+    assert cli.main(["eval", "depth", "--model", str(out), "--data", str(tiny_set), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert 0.0 <= result["decision_rmse_m"] < 10 and result["fps"] > 0
+    d = NSIDORA(out)(Frame(3.0, DepthFrames(tiny_set).image(0), 1, "test"))
+    assert d.t == 3.0 and all(0.0 <= v <= 10.0 for v in d.as_tuple())
+    with pytest.raises(UsageError, match="--fine changes"):
+        train(_args(tiny_set, tmp_path / "x.pt", fine=True, column_weight=1.0))
+    with pytest.raises(UsageError, match="--width widens"):
+        train(_args(tiny_set, tmp_path / "y.pt", model="two-stream", width=2))
 
 # ---------------------------------------------------------------------- runtimes
 @pytest.mark.parametrize("backend", ["openvino", "onnx", "torch"])

@@ -11,6 +11,15 @@ a frame say little about where in a window the near thing is; eight say more. Me
 leaves the windows' accuracy where it was (docs/results-depth.md, round 11). The flight's
 graph (``forward(x)``) is the paper's either way.
 
+``fine=True`` is a third variant of ours: the last residual block keeps its input's
+resolution (stride 1, its second convolution dilated by 2), so the feature map is 128×10×16
+and each window's block reads 128×10×8. Half the danger windows hold their near thing in
+one or two of the window's four columns, and those are found 29–58 % of the time against
+92 % when it fills the window (round 12): the paper's 32-pixel feature columns may be too
+coarse to place a near edge. It costs the last block 4× its work (about 1.5× the network's).
+``width=W`` multiplies every layer's channels (a capacity study: does ResNet-8 fit its
+own frames only to 0.79–0.84 danger F1, round 14, for want of channels?).
+
 ``motion=True`` is our second variant, not the paper's: the network also sees the previous
 frame (1/15 s earlier) and the drone's own motion between the two and its height
 (``MOTION``: what the flight's state estimate knows), stacked under the frame as 3 + 4 more
@@ -64,15 +73,17 @@ def camera_motion(before, after, dt: float) -> np.ndarray:
 
 
 class ResidualBlock(nn.Module):
-    """BN-ReLU-conv3×3/2, BN-ReLU-conv3×3, with a 1×1/2 convolution on the shortcut."""
+    """BN-ReLU-conv3×3/2, BN-ReLU-conv3×3, with a 1×1/2 convolution on the shortcut.
+    ``stride=1, dilation=2``: the same block keeping its input's resolution, its second
+    convolution dilated so that it sees as far (``fine`` features)."""
 
-    def __init__(self, cin: int, cout: int):
+    def __init__(self, cin: int, cout: int, stride: int = 2, dilation: int = 1):
         super().__init__()
         self.bn1 = nn.BatchNorm2d(cin)
-        self.conv1 = nn.Conv2d(cin, cout, 3, stride=2, padding=1, bias=False)
+        self.conv1 = nn.Conv2d(cin, cout, 3, stride=stride, padding=1, bias=False)
         self.bn2 = nn.BatchNorm2d(cout)
-        self.conv2 = nn.Conv2d(cout, cout, 3, padding=1, bias=False)
-        self.shortcut = nn.Conv2d(cin, cout, 1, stride=2, bias=False)
+        self.conv2 = nn.Conv2d(cout, cout, 3, padding=dilation, dilation=dilation, bias=False)
+        self.shortcut = nn.Conv2d(cin, cout, 1, stride=stride, bias=False)
 
     def forward(self, x):
         y = self.conv1(F.relu(self.bn1(x)))
@@ -81,15 +92,18 @@ class ResidualBlock(nn.Module):
 
 
 class ResNet8(nn.Module):
-    """DroNet's ResNet-8: 5×5/2 conv (32), 3×3/2 max-pool, residual blocks of 32, 64, 128."""
+    """DroNet's ResNet-8: 5×5/2 conv (32), 3×3/2 max-pool, residual blocks of 32, 64, 128
+    (128×5×8 out of 160×256); ``fine``: the last block undivided and dilated (128×10×16);
+    ``width``: every layer's channels times this."""
 
-    def __init__(self, cin: int = 3):
+    def __init__(self, cin: int = 3, fine: bool = False, width: int = 1):
         super().__init__()
-        self.pre = nn.Sequential(nn.Conv2d(cin, 32, 5, stride=2, padding=2, bias=False),
+        c = 32 * width
+        self.pre = nn.Sequential(nn.Conv2d(cin, c, 5, stride=2, padding=2, bias=False),
                                  nn.MaxPool2d(3, stride=2, padding=1))
-        self.blocks = nn.Sequential(ResidualBlock(32, 32), ResidualBlock(32, 64),
-                                    ResidualBlock(64, 128))
-        self.out_bn = nn.BatchNorm2d(128)
+        last = ResidualBlock(2 * c, 4 * c, 1, 2) if fine else ResidualBlock(2 * c, 4 * c)
+        self.blocks = nn.Sequential(ResidualBlock(c, c), ResidualBlock(c, 2 * c), last)
+        self.out_bn = nn.BatchNorm2d(4 * c)
 
     def forward(self, x):
         return F.relu(self.out_bn(self.blocks(self.pre(x))))
@@ -124,15 +138,20 @@ class CoralBlock(nn.Module):
 
 class NSIDORNet(nn.Module):
     def __init__(self, K: int = 15, head: str = "ordinal", columns: bool = False,
-                 motion: bool = False):
+                 motion: bool = False, fine: bool = False, width: int = 1):
         super().__init__()
         if head not in ("ordinal", "coral"):
             raise ValueError("head must be ordinal or coral")
-        self.K, self.head, self.motion = K, head, motion
-        self.features = ResNet8(3 + 3 + len(MOTION) if motion else 3)
+        if fine and columns:
+            raise ValueError("the column head reads the paper's 8 feature columns, not fine's 16")
+        if width < 1:
+            raise ValueError("width is a whole multiple of the paper's channels, 1 or more")
+        self.K, self.head, self.motion, self.fine = K, head, motion, fine
+        self.features = ResNet8(3 + 3 + len(MOTION) if motion else 3, fine, width)
         block = OrdinalBlock if head == "ordinal" else CoralBlock
-        self.heads = nn.ModuleList(block(128 * 5 * 4, K - 1) for _ in WINDOWS)
-        self.column_head = OrdinalBlock(128 * 5, K - 1) if columns else None
+        cells = 128 * width * 5 * 4 * (4 if fine else 1)  # a window's share of the features
+        self.heads = nn.ModuleList(block(cells, K - 1) for _ in WINDOWS)
+        self.column_head = OrdinalBlock(128 * width * 5, K - 1) if columns else None
 
     def forward(self, x, previous=None, motion=None, columns: bool = False):
         """x: B×3×160×256 in [0, 1] → logits B×3×(K−1) (windows left, centre, right); with
@@ -144,7 +163,8 @@ class NSIDORNet(nn.Module):
             planes = (motion * scale + shift)[:, :, None, None].expand(-1, -1, *x.shape[2:])
             x = torch.cat([x, previous, planes.to(x.dtype)], dim=1)
         a = self.features(x)
-        windows = torch.stack([h(a[:, :, :, c0:c1].flatten(1))
+        k = 2 if self.fine else 1  # feature columns per picture column
+        windows = torch.stack([h(a[:, :, :, k * c0:k * c1].flatten(1))
                                for h, (c0, c1) in zip(self.heads, WINDOWS)], dim=1)
         if not columns:
             return windows
@@ -198,7 +218,8 @@ def build(config: dict) -> nn.Module:
     if config.get("model", "nsidora") == "two-stream":
         return TwoStreamNet()
     return NSIDORNet(int(config.get("K", 15)), config.get("head", "ordinal"),
-                     bool(config.get("columns", False)), bool(config.get("motion", False)))
+                     bool(config.get("columns", False)), bool(config.get("motion", False)),
+                     bool(config.get("fine", False)), int(config.get("width", 1)))
 
 
 def discretization_of(config: dict) -> Discretization:

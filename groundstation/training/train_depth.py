@@ -149,8 +149,20 @@ def train(args) -> dict:
             raise UsageError("--column-weight teaches NSIDOR-Net's column head; the two-stream "
                              "model has none: leave it out")
         config["columns"] = True
+    if args.fine:
+        if kind == "two-stream" or column_weight:
+            raise UsageError("--fine changes NSIDOR-Net's own feature map; leave out "
+                             "--model two-stream and --column-weight with it")
+        config["fine"] = True
+    width = args.width
+    if width != 1:
+        if kind == "two-stream":
+            raise UsageError("--width widens NSIDOR-Net; the two-stream model has its own "
+                             "streams: leave it out")
+        config["width"] = width
     model = TwoStreamNet() if kind == "two-stream" else NSIDORNet(disc.K, args.head,
-                                                                  bool(column_weight), motion)
+                                                                  bool(column_weight), motion,
+                                                                  args.fine, width)
     if args.init:
         init_from(model, args.init, config,
                   "pass the matching --model/--head/--discretization")
