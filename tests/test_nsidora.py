@@ -520,50 +520,49 @@ def test_eval_depth_prints_the_papers_metrics_and_a_json_line(tiny_set, tmp_path
     assert "danger area: accuracy" in text
 
 
-def test_a_motion_input_model_trains_and_is_scored(tmp_path, capsys):
+def _trained_and_scored(data, out, capsys, **variant):
+    """A variant trained 4 epochs on ``data`` (its loss falling), then scored by ``eval
+    depth --json``: its (model, checkpoint) as loaded back."""
     import json
     from groundstation import cli
+    from groundstation.training.train_depth import train
+    torch.manual_seed(0)
+    train(_args(data, out, epochs=4, **variant))
+    history = json.loads(torch.load(str(out) + ".state", weights_only=True)["history"])
+    losses = [h["train_loss"] for h in history]
+    assert min(losses[1:]) < losses[0]
+    assert cli.main(["eval", "depth", "--model", str(out), "--data", str(data), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert 0.0 <= result["decision_rmse_m"] < 10 and result["fps"] > 0
+    return checkpoint.load(out, expect="nsidora")
+
+
+def test_a_motion_input_model_trains_and_is_scored(tmp_path, capsys):
     from groundstation.errors import UsageError
     from groundstation.training.train_depth import train
     data = tmp_path / "slide"
     generate(data, ["maps/lab.yaml"], 48, seed=3, clutter=False, slide=0.4)
-    torch.manual_seed(0)
     out = tmp_path / "motion.pt"
-    train(_args(data, out, epochs=4, motion=True))
-    history = json.loads(torch.load(str(out) + ".state", weights_only=True)["history"])
-    losses = [h["train_loss"] for h in history]
-    assert min(losses[1:]) < losses[0]
-    model, ck = checkpoint.load(out, expect="nsidora")
+    model, ck = _trained_and_scored(data, out, capsys, motion=True)
     assert ck["config"]["motion"] is True and model.features.pre[0].in_channels == 10
-    assert cli.main(["eval", "depth", "--model", str(out), "--data", str(data), "--json"]) == 0
-    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert 0.0 <= result["decision_rmse_m"] < 10 and result["fps"] > 0
     assert NSIDORA(out).motion  # the flight hands it the poses (the test below)
     with pytest.raises(UsageError, match="two-stream model has its own"):
         train(_args(data, tmp_path / "x.pt", model="two-stream", motion=True))
 
+
 def test_a_fine_model_trains_is_scored_and_flies_the_papers_interface(tiny_set, tmp_path, capsys):
-    import json
-    from groundstation import cli
     from groundstation.errors import UsageError
     from groundstation.training.train_depth import train
-    torch.manual_seed(0)
     out = tmp_path / "fine.pt"
-    train(_args(tiny_set, out, epochs=4, fine=True))
-    history = json.loads(torch.load(str(out) + ".state", weights_only=True)["history"])
-    losses = [h["train_loss"] for h in history]
-    assert min(losses[1:]) < losses[0]
-    model, ck = checkpoint.load(out, expect="nsidora")
+    model, ck = _trained_and_scored(tiny_set, out, capsys, fine=True)
     assert ck["config"]["fine"] is True and model.fine
-    assert cli.main(["eval", "depth", "--model", str(out), "--data", str(tiny_set), "--json"]) == 0
-    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert 0.0 <= result["decision_rmse_m"] < 10 and result["fps"] > 0
     d = NSIDORA(out)(Frame(3.0, DepthFrames(tiny_set).image(0), 1, "test"))
     assert d.t == 3.0 and all(0.0 <= v <= 10.0 for v in d.as_tuple())
     with pytest.raises(UsageError, match="--fine changes"):
         train(_args(tiny_set, tmp_path / "x.pt", fine=True, column_weight=1.0))
     with pytest.raises(UsageError, match="--width widens"):
         train(_args(tiny_set, tmp_path / "y.pt", model="two-stream", width=2))
+
 
 # ---------------------------------------------------------------------- runtimes
 @pytest.mark.parametrize("backend", ["openvino", "onnx", "torch"])
