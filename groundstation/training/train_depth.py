@@ -26,7 +26,7 @@ from ..errors import UsageError
 from ..perception import checkpoint
 from . import init_from, resume, save_state, state_path
 from ..perception.discretization import Discretization
-from ..perception.nsidora import NSIDORNet, TwoStreamNet, flow_input, ordinal_loss
+from ..perception.nsidora import build, flow_input, ordinal_loss
 from .depth_data import DepthFrames
 from .depth_metrics import evaluate_predictions
 
@@ -137,32 +137,25 @@ def train(args) -> dict:
     config = {"model": kind, "K": disc.K, "head": args.head,
               "discretization": {"strategy": disc.strategy, "K": disc.K, "d_low": disc.d_low,
                                  "d_high": disc.d_high, "D0": disc.D0, "DK": disc.DK}}
-    column_weight = args.column_weight
-    motion = args.motion
-    if motion:
-        if kind == "two-stream":
-            raise UsageError("--motion gives NSIDOR-Net the previous frame and the drone's "
-                             "motion; the two-stream model has its own: leave it out")
-        config["motion"] = True
-    if column_weight:
-        if kind == "two-stream":
-            raise UsageError("--column-weight teaches NSIDOR-Net's column head; the two-stream "
-                             "model has none: leave it out")
-        config["columns"] = True
-    if args.fine:
-        if kind == "two-stream" or column_weight:
-            raise UsageError("--fine changes NSIDOR-Net's own feature map; leave out "
-                             "--model two-stream and --column-weight with it")
-        config["fine"] = True
-    width = args.width
-    if width != 1:
-        if kind == "two-stream":
-            raise UsageError("--width widens NSIDOR-Net; the two-stream model has its own "
-                             "streams: leave it out")
-        config["width"] = width
-    model = TwoStreamNet() if kind == "two-stream" else NSIDORNet(disc.K, args.head,
-                                                                  bool(column_weight), motion,
-                                                                  args.fine, width)
+    column_weight, motion, width = args.column_weight, args.motion, args.width
+    # NSIDOR-Net's own options: (flag, asked, config key and value, why two-stream has none)
+    variants = (("--motion", motion, "motion", True, "gives NSIDOR-Net the previous frame and "
+                 "the drone's motion; the two-stream model has its own"),
+                ("--column-weight", column_weight, "columns", True, "teaches NSIDOR-Net's "
+                 "column head; the two-stream model has none"),
+                ("--fine", args.fine, "fine", True, "changes NSIDOR-Net's own feature map; "
+                 "the two-stream model has none"),
+                ("--width", width != 1, "width", width, "widens NSIDOR-Net; the two-stream "
+                 "model has its own streams"))
+    for flag, asked, key, value, why in variants:
+        if asked:
+            if kind == "two-stream":
+                raise UsageError(f"{flag} {why}: leave it out")
+            config[key] = value
+    if args.fine and column_weight:
+        raise UsageError("--fine changes NSIDOR-Net's feature map to 16 columns, which the "
+                         "column head does not read: leave out --column-weight with it")
+    model = build(config)  # as a checkpoint of this config is loaded back
     if args.init:
         init_from(model, args.init, config,
                   "pass the matching --model/--head/--discretization")
