@@ -48,15 +48,17 @@ def _config_setting(text: str) -> tuple[str, str, float | int | bool]:
 
     from .control.closing import ClosingConfig
     from .control.flight import FlightConfig
+    from .control.obstacle_grid import GridConfig
     name, sep, value = text.partition("=")
     group, _, field = name.rpartition(".")
-    config = {"": FlightConfig, "closing": ClosingConfig}.get(group)
+    config = {"": FlightConfig, "closing": ClosingConfig, "grid": GridConfig}.get(group)
     default = {f.name: f.default for f in dataclasses.fields(config)}.get(field) if config \
         else None
     if not sep or not isinstance(default, (bool, int, float)):
         raise argparse.ArgumentTypeError(
             f"{text!r}: give FIELD=VALUE with FIELD a number or yes/no field of FlightConfig "
-            f"(groundstation/control/flight.py) or closing.FIELD of ClosingConfig (closing.py)")
+            f"(groundstation/control/flight.py), closing.FIELD of ClosingConfig (closing.py) "
+            f"or grid.FIELD of GridConfig (obstacle_grid.py)")
     if isinstance(default, bool):
         if value.lower() not in ("1", "0", "true", "false", "yes", "no"):
             raise argparse.ArgumentTypeError(f"{text!r}: {field} is yes or no (1 or 0)")
@@ -72,9 +74,9 @@ def with_settings(config, settings):
     """FlightConfig ``config`` with ``eval missions --set``'s settings (``_config_setting``)."""
     import dataclasses
     for group, field, value in settings:
-        if group:  # "closing"
-            field, value = "closing_config", dataclasses.replace(config.closing_config,
-                                                                 **{field: value})
+        if group:  # "closing" or "grid"
+            name = f"{group}_config"
+            field, value = name, dataclasses.replace(getattr(config, name), **{field: value})
         config = dataclasses.replace(config, **{field: value})
     return config
 
@@ -221,6 +223,9 @@ NO_CLOSING_HELP = ("trust each frame's obstacle reading as it is: no closing mem
 LOOMING_HELP = ("also measure the distance ahead by how fast it grows in the picture as the "
                 "drone creeps toward it (experimental, off by default: in eval missions it was "
                 "no safer; docs/flight.md)")
+GRID_HELP = ("keep what the obstacle windows read on a map-frame occupancy grid and act on it "
+             "too: a face read from afar stays where it was when it fills the picture, and a "
+             "box passed stays beside the drone (experimental, off by default; docs/flight.md)")
 PARALLAX_HELP = ("also measure the distance ahead by how fast it sweeps across the picture as "
                  "the drone slides sideways (experimental, off by default; docs/flight.md)")
 SIDE_PARALLAX_HELP = ("also measure the side windows' distances by how fast they sweep "
@@ -481,7 +486,7 @@ def _flight_config(args, **more):
     from .control.flight import FlightConfig
     config = FlightConfig(closing=not args.no_closing, relocalise=not args.no_relocalise,
                           looming=args.looming, parallax=args.parallax,
-                          side_parallax=args.side_parallax, **more)
+                          side_parallax=args.side_parallax, grid=args.grid, **more)
     return with_settings(config, getattr(args, "set", None) or ())  # eval missions --set
 
 
@@ -1302,6 +1307,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "file, or none (the obstacle network alone)")
     fly.add_argument("--no-closing", action="store_true", help=NO_CLOSING_HELP)
     fly.add_argument("--looming", action="store_true", help=LOOMING_HELP)
+    fly.add_argument("--grid", action="store_true", help=GRID_HELP)
     fly.add_argument("--parallax", action="store_true", help=PARALLAX_HELP)
     fly.add_argument("--side-parallax", action="store_true", help=SIDE_PARALLAX_HELP)
     fly.add_argument("--no-relocalise", action="store_true", help=NO_RELOCALISE_HELP)
@@ -1666,14 +1672,16 @@ def build_parser() -> argparse.ArgumentParser:
                                 "people (default), hog, FILE, or none")
     emissions.add_argument("--no-closing", action="store_true", help=NO_CLOSING_HELP)
     emissions.add_argument("--looming", action="store_true", help=LOOMING_HELP)
+    emissions.add_argument("--grid", action="store_true", help=GRID_HELP)
     emissions.add_argument("--parallax", action="store_true", help=PARALLAX_HELP)
     emissions.add_argument("--side-parallax", action="store_true", help=SIDE_PARALLAX_HELP)
     emissions.add_argument("--no-relocalise", action="store_true", help=NO_RELOCALISE_HELP)
     emissions.add_argument("--set", action="append", type=_config_setting, metavar="FIELD=VALUE",
                            help="for an experiment: a field of the flight's FlightConfig "
-                                "(groundstation/control/flight.py), as flip_after_s=2, or of "
-                                "its closing memory's (closing.py), as closing.forget_s=2; "
-                                "repeat for more")
+                                "(groundstation/control/flight.py), as flip_after_s=2, of "
+                                "its closing memory's (closing.py), as closing.forget_s=2, or "
+                                "of --grid's (obstacle_grid.py), as grid.band_m=0; repeat for "
+                                "more")
     emissions.add_argument("--no-walkers", action="store_true",
                            help="the same missions with nobody walking (neither the extra "
                                 "walkers nor the map's own): to compare two versions of the "

@@ -32,6 +32,7 @@ from .control.avoidance import Zones
 from .control.flight import Command, FlightConfig, FlightController
 from .control.closing import ClosingMemory
 from .control.map_obstacles import MapObstacles
+from .control.obstacle_grid import ObstacleGrid
 from .control.relocalise import Relocaliser
 from .control.safety import (CONTINUE, DOWN, ESTOP, HOVER, LAND, RECONNECT, Observed,
                              SafetyConfig, Supervisor, Trip)
@@ -169,7 +170,7 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
     async def body(distances, tasks, sup, t_takeoff):
         return await _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
                              progress, t_takeoff, limit_s, model.name,
-                             config.closing and not getattr(model, "exact", False))
+                             not getattr(model, "exact", False))
 
     async def landed(report: FlightReport, flight_s: float) -> FlightReport:
         report.flight_s = flight_s
@@ -307,13 +308,16 @@ def check_tasks(tasks) -> None:
 
 
 async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup, progress,
-                  t_takeoff, limit_s, source, closing) -> FlightReport:
+                  t_takeoff, limit_s, source, learned) -> FlightReport:
+    # The memories check a learned model's readings; exact ones need none.
     loop = asyncio.get_running_loop()
     ctrl = FlightController(route, zones, config,
                             Relocaliser(m, m.cruise_height) if config.relocalise else None,
                             ClosingMemory(m, m.cruise_height, config.closing_config)
-                            if closing else None,
-                            MapObstacles(m, m.cruise_height))
+                            if learned and config.closing else None,
+                            MapObstacles(m, m.cruise_height),
+                            ObstacleGrid(m, m.cruise_height, config.grid_config)
+                            if learned and config.grid else None)
     tm = drone.telemetry
     period = 1.0 / CONTROL_HZ
     next_tick = next_line = loop.time()

@@ -17,6 +17,8 @@ and right ranges.
 """
 import argparse
 
+import numpy as np
+
 from groundstation import cli
 from groundstation.control import flight as F
 from groundstation.control.flight import FlightConfig
@@ -58,6 +60,10 @@ def main() -> None:
             if a.multiranger:
                 r = box["world"].ranges(b.x, b.y, b.z, b.yaw)
                 tof = f"tof F{r['front']:4.2f} L{r['left']:4.2f} R{r['right']:4.2f} "
+            if self.grid:
+                gl, gc, gr = self.grid.ranges(self.map_pose(pose))
+                tof += f"grid L{gl:4.2f} C{gc:4.2f} R{gr:4.2f} "
+                box["grid"] = self.grid
             rows.append((now, f"{now:6.2f} true ({b.x:6.2f},{b.y:6.2f}) est ({pose.x:6.2f},"
                          f"{pose.y:6.2f},{pose.yaw:6.1f}) read L{d.left:4.2f} C{d.centre:4.2f} "
                          f"R{d.right:4.2f} truth L{tl:4.2f} C{tc:4.2f} R{tr:4.2f} "
@@ -78,6 +84,16 @@ def main() -> None:
         if t >= end - a.last:
             print(line)
     print(outcome.cause or "ok", outcome.flight_s)
+    if "grid" in box:  # what the grid held at the end, against the world's own clearance
+        g = box["grid"]
+        flat = np.flatnonzero(g._value(np.arange(g.nx * g.ny), g._now) > g.cfg.occupied)
+        xs = g.x0 + g.cfg.cell_m * (flat % g.nx + 0.5)
+        ys = g.y0 + g.cfg.cell_m * (flat // g.nx + 0.5)
+        z = box["sim"].body.z
+        clear = np.array([box["world"].clearance(x, y, z) for x, y in zip(xs, ys)])
+        print(f"grid at the end: {len(flat)} cells held; clearance there (m) "
+              f"≤0.1: {(clear <= 0.1).sum()}, 0.1–0.3: {((clear > 0.1) & (clear <= 0.3)).sum()}, "
+              f">0.3 (phantoms): {(clear > 0.3).sum()}")
 
 
 if __name__ == "__main__":

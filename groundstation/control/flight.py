@@ -26,6 +26,7 @@ from ..types import Pose, WindowDistances
 from .avoidance import BLIND, DANGER, SAFE, Arbiter, Decision, Zones
 from .closing import ClosingConfig, ClosingMemory
 from .map_obstacles import MapObstacles
+from .obstacle_grid import GridConfig, ObstacleGrid
 from .person_memory import PersonMemory
 from .relocalise import Relocaliser
 from .route import Progress, RouteFollower, wrap
@@ -61,6 +62,8 @@ class FlightConfig:
     looming: bool = False  # time to contact in the closing memory (closing.py; experimental)
     parallax: bool = False  # sideways parallax in the closing memory (closing.py; experimental)
     side_parallax: bool = False  # ... and on the side windows (closing.py; experimental)
+    grid: bool = False  # the readings kept on the map (obstacle_grid.py; experimental)
+    grid_config: GridConfig = GridConfig()  # ... with these settings
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,7 +76,7 @@ class Command:
     offset: float  # m, the lateral offset held from the leg's centre line
     arrived: bool
     # What the arbiter decided on: the readings with the people memory, the map's own
-    # obstacles and the closing memory put in (None: no readings yet).
+    # obstacles, the grid and the closing memory put in (None: no readings yet).
     acted_on: WindowDistances | None = None
 
 
@@ -83,15 +86,17 @@ class FlightController:
     ``closing``: what the arbiter is given instead of the readings themselves (see
     ``closing``): None for exact ones. ``known``: the map's own obstacles, put into the
     readings (``map_obstacles``). A person seen near is remembered where they stood for
-    ``person_memory_s``: in the readings, and kept out of the drone's way (``person_memory``)."""
+    ``person_memory_s``: in the readings, and kept out of the drone's way (``person_memory``).
+    ``grid``: the readings kept on the map (``obstacle_grid``), put in the same two ways."""
 
     def __init__(self, route: Route, zones: Zones = Zones(), config: FlightConfig = FlightConfig(),
                  relocaliser: Relocaliser | None = None, closing: ClosingMemory | None = None,
-                 known: MapObstacles | None = None):
+                 known: MapObstacles | None = None, grid: ObstacleGrid | None = None):
         self.follower = RouteFollower(route)
         self.relocaliser = relocaliser
         self.closing = closing
         self.known = known
+        self.grid = grid
         self.people = PersonMemory(config.person_memory_s) if config.person_memory_s > 0 else None
         self.arbiter = Arbiter(zones)
         self.cfg = config
@@ -112,11 +117,15 @@ class FlightController:
         if self.relocaliser:
             self.relocaliser.update(pose, distances, self.follower.current)
         pose = self.map_pose(pose)
+        if self.grid:
+            self.grid.see(distances, pose)
         if self.people:
             self.people.see(distances, pose)
             distances = self.people(distances, pose)
         if self.known:
             distances = self.known(distances, pose)
+        if self.grid:
+            distances = self.grid(distances, pose)
         if self.closing:
             distances = self.closing(distances, pose)
         dt = 0.0 if self._t is None else min(max(now - self._t, 0.0), 0.2)
@@ -224,6 +233,8 @@ class FlightController:
             wx, wy = self.people.keep_out(wx, wy, pose)
         if self.known:
             wx, wy = self.known.keep_out(wx, wy, pose)
+        if self.grid:
+            wx, wy = self.grid.keep_out(wx, wy, pose)
         vx = wx * math.cos(yaw) + wy * math.sin(yaw)
         vy = -wx * math.sin(yaw) + wy * math.cos(yaw)
         if decision.zone == DANGER:
