@@ -161,16 +161,20 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
     heading = math.degrees(math.atan2(route.legs[0].end.xy[1] - start.xy[1],
                                       route.legs[0].end.xy[0] - start.xy[0]))
     limit_s = limit_s if limit_s is not None else time_limit(route, config.cruise)
-    if not getattr(model, "exact", False):  # the motion witnesses, for a learned model
+    learned = not getattr(model, "exact", False)
+    if learned:  # the motion witnesses, for a learned model
         for on, witness in ((config.looming, WithLooming), (config.parallax, WithParallax),
                             (config.side_parallax, WithSideParallax)):
             if on:
                 model = witness(model)
 
+    # Built on the ground: the map's distance field under it takes a second on a big map.
+    grid = ObstacleGrid(m, m.cruise_height, config.grid_config) if learned and config.grid \
+        else None
+
     async def body(distances, tasks, sup, t_takeoff):
         return await _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
-                             progress, t_takeoff, limit_s, model.name,
-                             not getattr(model, "exact", False))
+                             progress, t_takeoff, limit_s, model.name, learned, grid)
 
     async def landed(report: FlightReport, flight_s: float) -> FlightReport:
         report.flight_s = flight_s
@@ -308,16 +312,14 @@ def check_tasks(tasks) -> None:
 
 
 async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup, progress,
-                  t_takeoff, limit_s, source, learned) -> FlightReport:
+                  t_takeoff, limit_s, source, learned, grid) -> FlightReport:
     # The memories check a learned model's readings; exact ones need none.
     loop = asyncio.get_running_loop()
     ctrl = FlightController(route, zones, config,
                             Relocaliser(m, m.cruise_height) if config.relocalise else None,
                             ClosingMemory(m, m.cruise_height, config.closing_config)
                             if learned and config.closing else None,
-                            MapObstacles(m, m.cruise_height),
-                            ObstacleGrid(m, m.cruise_height, config.grid_config)
-                            if learned and config.grid else None)
+                            MapObstacles(m, m.cruise_height), grid)
     tm = drone.telemetry
     period = 1.0 / CONTROL_HZ
     next_tick = next_line = loop.time()

@@ -37,7 +37,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..maps import CorridorMap
+from ..maps import FIELD_RES_M, CorridorMap
 from ..types import Pose, WindowDistances
 from .map_obstacles import camera_xy, cap_closing
 from .route import wrap
@@ -136,12 +136,15 @@ class ObstacleGrid:
         self.sector_rays = sectors(c.hfov_deg, c.rays)
         self.window_rays = tuple(np.concatenate([self.sector_rays[s] for s in ws])
                                  for ws in WINDOW_SECTORS)
-        # Cell centres near the map's walls (or outside its floor): left to the map.
-        xs = self.x0 + c.cell_m * (np.arange(self.nx) + 0.5)
-        ys = self.y0 + c.cell_m * (np.arange(self.ny) + 0.5)
-        clearance = np.concatenate([m.clearances(*np.meshgrid(xs, ys[k:k + 64]))
-                                    for k in range(0, self.ny, 64)])
-        self.mapped, self.wall = clearance < c.mapped_m, clearance < 0.0
+        # Cell centres near the map's walls (or outside its floor): left to the map. From
+        # the map's own distance field (built once a map; the floor as a whole).
+        field, fx0, fy0 = m._distance_field()
+        i = np.round((self.x0 + c.cell_m * (np.arange(self.nx) + 0.5) - fx0) / FIELD_RES_M)
+        j = np.round((self.y0 + c.cell_m * (np.arange(self.ny) + 0.5) - fy0) / FIELD_RES_M)
+        i = np.clip(i.astype(int), 0, field.shape[1] - 1)
+        j = np.clip(j.astype(int), 0, field.shape[0] - 1)
+        wall_m = field[j[:, None], i[None, :]]
+        self.mapped, self.wall = wall_m < c.mapped_m, wall_m < 0.0
         self._seen_t: float | None = None
         self._taken: tuple[float, float, float] | None = None  # x, y, yaw of the last frame taken in
         self._now = 0.0
