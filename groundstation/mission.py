@@ -325,7 +325,7 @@ async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
     next_tick = next_line = loop.time()
     last_xy, path, holding = None, 0.0, ""
     goal = route.legs[-1].end
-    checked = 0
+    checked = aside = 0
     while True:
         now = loop.time()
         check_tasks(tasks)
@@ -350,6 +350,10 @@ async def _follow(drone, camera, distances, tasks, m, route, config, zones, sup,
                 progress(f"safety: {holding.split(' for ')[0]} cleared — going on")
                 holding = ""
             cmd = ctrl.step(raw, d, now)
+            if grid and grid.stood_aside != aside:
+                aside = grid.stood_aside
+                progress(f"grid: no way on for {grid.cfg.stall_s:.0f} s — it forgets what it "
+                         f"held and stands aside for {grid.cfg.resume_m:.1f} m")
             if cmd.arrived:
                 drone.set_hover(0.0, 0.0, 0.0)
                 return FlightReport(goal.id, False, 0.0, 0.0, pose, math.inf, path, route.length,

@@ -207,3 +207,53 @@ def test_eval_missions_set_reaches_the_grids_settings():
     assert config.grid and config.grid_config.blind_m == 0.5
     with pytest.raises(Exception, match="grid.FIELD"):
         _config_setting("grid.nothing=1")
+
+
+def _phantom(grid):
+    """A steady phantom 0.9 m ahead of x = 0, read from three places: held."""
+    _fly(grid, [lambda x: (3.0, 0.9 - x, 3.0)] * 3, speed=1.2)
+    p = Pose(0.2, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0)
+    assert grid.ranges(p)[1] < 1.0
+    return p
+
+
+def test_stuck_in_front_of_what_it_holds_the_grid_stands_aside_until_the_drone_gets_on():
+    grid = ObstacleGrid(_hall())
+    p = _phantom(grid)
+    c = grid.cfg
+    d = WindowDistances(0.2, 3.0, 3.0, 3.0, "test")
+    for k in range(int(c.stall_s / 0.5) + 2):  # hovering at 8 m to go, shuffling 0.1 m
+        grid.progress(8.0 - 0.1 * (k % 2), 0.2 + 0.5 * k)
+    assert not grid.acting and grid.stood_aside == 1
+    # Standing aside it holds nothing, acts on nothing and takes nothing in.
+    assert grid(d, p) is d and grid.keep_out(0.4, 0.0, p) == (0.4, 0.0)
+    grid.see(WindowDistances(20.0, 3.0, 0.9, 3.0, "test"), Pose(20.0, 0.1, 0.0, 1.0, 0, 0, 0, 0))
+    assert grid.ranges(p) == (math.inf, math.inf, math.inf)
+    grid.progress(7.5, 21.0)  # on, but not yet resume_m
+    assert not grid.acting
+    grid.progress(grid.aside_at - c.resume_m - 0.05, 22.0)
+    assert grid.acting
+    # Acting again, it takes frames in as before.
+    _phantom(grid)
+
+
+def test_a_creep_along_the_route_is_progress_and_zero_stall_s_never_stands_aside():
+    grid = ObstacleGrid(_hall())
+    for k in range(60):  # 0.6 m on every 12 s (0.05 m/s): held for
+        grid.progress(8.0 - 0.05 * k, float(k))
+    assert grid.acting and grid.stood_aside == 0
+    never = ObstacleGrid(_hall(), config=GridConfig(stall_s=0.0))
+    for k in range(100):
+        never.progress(8.0, float(k))
+    assert never.acting
+
+
+def test_the_controller_tells_the_grid_where_it_is_along_the_route():
+    m = _hall()
+    grid = ObstacleGrid(m)
+    ctrl = FlightController(plan(m, "a", "b"), config=FlightConfig(grid=True), grid=grid)
+    for k in range(int(grid.cfg.stall_s / 0.05) + 40):  # hovering at the start
+        t = 0.05 * k
+        ctrl.step(Pose(t, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0),
+                  WindowDistances(t, 3.0, 0.6, 3.0, "test"), t)
+    assert grid.stood_aside == 1 and not grid.acting

@@ -62,7 +62,8 @@ def main() -> None:
                 tof = f"tof F{r['front']:4.2f} L{r['left']:4.2f} R{r['right']:4.2f} "
             if self.grid:
                 gl, gc, gr = self.grid.ranges(self.map_pose(pose))
-                tof += f"grid L{gl:4.2f} C{gc:4.2f} R{gr:4.2f} "
+                tof += f"grid L{gl:4.2f} C{gc:4.2f} R{gr:4.2f} " + \
+                    ("" if self.grid.acting else "aside ")
                 box["grid"] = self.grid
             rows.append((now, f"{now:6.2f} true ({b.x:6.2f},{b.y:6.2f}) est ({pose.x:6.2f},"
                          f"{pose.y:6.2f},{pose.yaw:6.1f}) read L{d.left:4.2f} C{d.centre:4.2f} "

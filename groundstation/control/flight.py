@@ -131,6 +131,8 @@ class FlightController:
         dt = 0.0 if self._t is None else min(max(now - self._t, 0.0), 0.2)
         self._t = now
         prog = self.follower.update(pose.x, pose.y)
+        if self.grid:
+            self.grid.progress(prog.left_total, now)
         if prog.leg != self._leg:  # a new leg: its own centre line, nothing to avoid yet
             turn = math.inf if self._heading is None else \
                 abs(math.degrees(wrap(prog.heading - self._heading)))

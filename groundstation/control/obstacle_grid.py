@@ -74,6 +74,11 @@ class GridConfig:
     keep_gain: float = 1.0  # ... is closed on at most gain × (distance − stop_m) m/s
     stop_m: float = 0.25
     keep_deg: float = 35.0  # "out of the picture": this far off the camera's axis
+    # Held ``stall_s`` without getting ``stall_m`` on along the route, the grid forgets what
+    # it holds and stands aside until the drone is ``resume_m`` further on (``progress``).
+    stall_s: float = 15.0
+    stall_m: float = 0.5
+    resume_m: float = 1.0
     hfov_deg: float = 90.0
     forward_m: float = 0.03  # camera ahead of the drone's centre
 
@@ -146,6 +151,9 @@ class ObstacleGrid:
         wall_m = field[j[:, None], i[None, :]]
         self.mapped, self.wall = wall_m < c.mapped_m, wall_m < 0.0
         self._seen_t: float | None = None
+        self._best: tuple[float, float] | None = None  # m to go, s: the last time it got on
+        self.aside_at: float | None = None  # m to go where the grid stood aside (None: acting)
+        self.stood_aside = 0  # times it has
         self._taken: tuple[float, float, float] | None = None  # x, y, yaw of the last frame taken in
         self._now = 0.0
 
@@ -183,10 +191,35 @@ class ObstacleGrid:
         out[ok] = self._value(flat[ok], self._now if now is None else now) > self.cfg.occupied
         return out
 
+    # ------------------------------------------------------------------ stalls
+    def progress(self, left_m: float, now: float) -> None:
+        """Where the drone is along its route (``left_m`` to go at ``now``). A wall misread
+        near looks in the readings like a face misread far, and the grid holds both: the
+        drone swaps sides in front of a gap until its time runs out. Stuck for ``stall_s``,
+        the grid forgets all it holds and stands aside until the drone has got ``resume_m``
+        on: the readings alone then fly it, as without the grid. A creep into a face is
+        progress, so it is held for."""
+        c = self.cfg
+        if self.aside_at is not None:
+            if left_m < self.aside_at - c.resume_m:
+                self.aside_at, self._best = None, (left_m, now)
+            return
+        if self._best is None or left_m < self._best[0] - c.stall_m:
+            self._best = (left_m, now)
+        elif c.stall_s > 0 and now - self._best[1] > c.stall_s:
+            self.aside_at, self._taken = left_m, None
+            self.stood_aside += 1
+            self.logodds[:] = 0.0
+            self.stamp[:] = now
+
+    @property
+    def acting(self) -> bool:
+        return self.aside_at is None
+
     # ------------------------------------------------------------------ reading
     def see(self, d: WindowDistances | None, pose: Pose) -> None:
         """Take a frame's readings, read from the (map-frame) ``pose``, into the grid."""
-        if d is None or d.t == self._seen_t:  # (control ticks outnumber frames)
+        if d is None or d.t == self._seen_t or not self.acting:  # (ticks outnumber frames)
             return
         self._seen_t = self._now = now = d.t
         c = self.cfg
@@ -263,7 +296,7 @@ class ObstacleGrid:
     def __call__(self, d: WindowDistances | None, pose: Pose) -> WindowDistances | None:
         """``d`` with what the grid holds in its windows (after :meth:`see`; as it is
         without ``in_view``)."""
-        if d is None or not self.cfg.in_view:
+        if d is None or not self.cfg.in_view or not self.acting:
             return d
         left, centre, right = self.ranges(pose)
         return replace(d, left=min(d.left, left), centre=min(d.centre, centre),
@@ -274,6 +307,8 @@ class ObstacleGrid:
         within ``keep_m``, away from the camera's axis by more than ``keep_deg``, capped at
         ``keep_gain`` × (distance − ``stop_m``): nearest per 15° of bearing."""
         c = self.cfg
+        if not self.acting:
+            return wx, wy
         k = int(math.ceil(c.keep_m / c.cell_m))
         i0 = int((pose.x - self.x0) / c.cell_m)
         j0 = int((pose.y - self.y0) / c.cell_m)
