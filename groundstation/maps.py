@@ -190,7 +190,7 @@ class CorridorMap:
         their walls there, a lower bound that puts walls across a junction's floor).
         Bilinear in a distance field on a ``FIELD_RES_M`` grid, built once (within 3.5 cm
         of the geometry's distance); beyond the field, ``clearance``."""
-        field, x0, y0 = self._distance_field()
+        field, x0, y0 = self.distance_field()
         fx, fy = (x - x0) / FIELD_RES_M, (y - y0) / FIELD_RES_M
         i, j = math.floor(fx), math.floor(fy)
         if not (0 <= i < field.shape[1] - 1 and 0 <= j < field.shape[0] - 1):
@@ -199,7 +199,7 @@ class CorridorMap:
         (a, b), (c, d) = field[j:j + 2, i:i + 2].tolist()
         return (a * (1 - tx) + b * tx) * (1 - ty) + (c * (1 - tx) + d * tx) * ty
 
-    def _distance_field(self):
+    def distance_field(self):
         """(field, x0, y0): signed metres to the floor's edge at the centres of a
         ``FIELD_RES_M`` grid from (x0, y0) over the map's bounds and a metre round them."""
         key = (len(self.corridors), len(self.rooms))

@@ -169,7 +169,7 @@ async def fly_to(drone: Drone, uri: str, camera: FrameSource, model: ObstacleMod
                 model = witness(model)
 
     # Built on the ground: the map's distance field under it takes a second on a big map.
-    grid = ObstacleGrid(m, m.cruise_height, config.grid_config) if learned and config.grid \
+    grid = ObstacleGrid(m, config.grid_config) if learned and config.grid \
         else None
 
     async def body(distances, tasks, sup, t_takeoff):

@@ -128,9 +128,8 @@ class ObstacleGrid:
     """``see(d, pose)`` takes a frame's readings (raw, as the camera gave them) into the grid;
     ``grid(d, pose)`` gives the distances to act on; ``keep_out`` the velocity."""
 
-    def __init__(self, m: CorridorMap, height: float = 0.0, config: GridConfig = GridConfig()):
-        del height  # (the map's own boxes are put in by map_obstacles.py, at their heights)
-        self.cfg = c = config
+    def __init__(self, m: CorridorMap, config: GridConfig = GridConfig()):
+        self.cfg = c = config  # (the map's own boxes are put in by map_obstacles.py)
         x0, y0, x1, y1 = m.bounds()
         self.x0, self.y0 = x0 - 1.0, y0 - 1.0
         self.nx = int((x1 + 1.0 - self.x0) / c.cell_m) + 1
@@ -143,13 +142,17 @@ class ObstacleGrid:
                                  for ws in WINDOW_SECTORS)
         # Cell centres near the map's walls (or outside its floor): left to the map. From
         # the map's own distance field (built once a map; the floor as a whole).
-        field, fx0, fy0 = m._distance_field()
+        field, fx0, fy0 = m.distance_field()
         i = np.round((self.x0 + c.cell_m * (np.arange(self.nx) + 0.5) - fx0) / FIELD_RES_M)
         j = np.round((self.y0 + c.cell_m * (np.arange(self.ny) + 0.5) - fy0) / FIELD_RES_M)
         i = np.clip(i.astype(int), 0, field.shape[1] - 1)
         j = np.clip(j.astype(int), 0, field.shape[0] - 1)
         wall_m = field[j[:, None], i[None, :]]
         self.mapped, self.wall = wall_m < c.mapped_m, wall_m < 0.0
+        k = int(math.ceil(c.body_m / c.cell_m))  # the drone's own cells, as offsets
+        offs = np.arange(-k, k + 1) * c.cell_m
+        self._body = np.array([(dx, dy) for dx in offs for dy in offs
+                               if math.hypot(dx, dy) <= c.body_m])
         self._seen_t: float | None = None
         self._best: tuple[float, float] | None = None  # m to go, s: the last time it got on
         self.aside_at: float | None = None  # m to go where the grid stood aside (None: acting)
@@ -210,7 +213,6 @@ class ObstacleGrid:
             self.aside_at, self._taken = left_m, None
             self.stood_aside += 1
             self.logodds[:] = 0.0
-            self.stamp[:] = now
 
     @property
     def acting(self) -> bool:
@@ -268,12 +270,7 @@ class ObstacleGrid:
         return float(steps[np.argmax(wall)]) if wall.any() else math.inf
 
     def _clear_body(self, pose: Pose, now: float) -> None:
-        c = self.cfg
-        k = int(math.ceil(c.body_m / c.cell_m))
-        offs = np.arange(-k, k + 1) * c.cell_m
-        pts = np.array([(pose.x + dx, pose.y + dy) for dx in offs for dy in offs
-                        if math.hypot(dx, dy) <= c.body_m])
-        flat = self._cells(pts)
+        flat = self._cells(self._body + (pose.x, pose.y))
         flat = flat[flat >= 0]
         held = flat[self._value(flat, now) > 0]
         self.logodds.ravel()[held] = 0.0
