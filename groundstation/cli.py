@@ -1505,6 +1505,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="our variant, not the paper's: NSIDOR-Net also sees the previous "
                              "frame and the drone's motion and height between the two (the "
                              "set's poses; in flight, the state estimate's)")
+    tdepth.add_argument("--correlate", action="store_true",
+                        help="our variant, not the paper's: as --motion, but the network is "
+                             "handed the correlation of the two frames' stem features (the "
+                             "correspondence, FlowNetC's layer) instead of both pictures")
     tdepth.add_argument("--fine", action="store_true",
                         help="our variant, not the paper's: NSIDOR-Net's last residual block "
                              "keeps its resolution (128×10×16 features, dilated), for near "

@@ -391,7 +391,7 @@ def _args(data, out, **kw):
     base = dict(data=[str(data)], out=str(out), discretization="nsid", head="ordinal",
                 model="nsidora", epochs=1, batch=8, lr=2e-3, seed=0, workers=0, bf16=False,
                 max_steps=0, resume=False, quiet=True, init=None, column_weight=0.0,
-                motion=False, fine=False, width=1)
+                motion=False, fine=False, width=1, correlate=False)
     base.update(kw)
     return SimpleNamespace(**base)
 
@@ -548,6 +548,51 @@ def test_a_motion_input_model_trains_and_is_scored(tmp_path, capsys):
     assert NSIDORA(out).motion  # the flight hands it the poses (the test below)
     with pytest.raises(UsageError, match="two-stream model has its own"):
         train(_args(data, tmp_path / "x.pt", model="two-stream", motion=True))
+
+
+def test_the_correlation_of_two_frames_peaks_where_each_cell_moved():
+    from groundstation.perception.nsidora import correlation
+    torch.manual_seed(0)
+    a = torch.randn(2, 8, 6, 7)
+    b = torch.roll(a, shifts=(1, -2), dims=(2, 3))  # b[y, x] = a[y - 1, x + 2]
+    c = correlation(a, b, 3)
+    assert c.shape == (2, 49, 6, 7)
+    moved = (1 + 3) * 7 + (-2 + 3)  # (dy, dx) = (1, -2), rows dy-major
+    assert torch.allclose(c[:, moved, 1:-1, 2:-2], torch.ones(2, 4, 3))  # away from the wrap
+    assert (c.argmax(1)[:, 1:-1, 2:-2] == moved).all()
+    an, bn = torch.nn.functional.normalize(a, dim=1), torch.nn.functional.normalize(b, dim=1)
+    for dy, dx, y, x in ((-3, 3, 4, 2), (0, 0, 5, 6), (2, -1, 3, 1)):
+        k = (dy + 3) * 7 + dx + 3  # the reference: one cell and one displacement by hand
+        assert c[1, k, y, x] == pytest.approx(float(an[1, :, y, x] @ bn[1, :, y + dy, x + dx]),
+                                              abs=1e-5)
+    assert (c[:, 0, 0, :] == 0).all() and (c[:, 48, :, -3:] == 0).all()  # outside: zero
+
+
+def test_a_correlation_model_trains_is_scored_and_agrees_on_every_runtime(tmp_path, capsys):
+    from groundstation.errors import UsageError
+    from groundstation.perception.nsidora import FrameDistances, PairResNet8, to_tensor
+    from groundstation.training.train_depth import train
+    data = tmp_path / "slide"
+    generate(data, ["maps/lab.yaml"], 48, seed=3, clutter=False, slide=0.4)
+    out = tmp_path / "corr.pt"
+    model, ck = _trained_and_scored(data, out, capsys, correlate=True)
+    assert ck["config"]["correlate"] is True and ck["config"]["motion"] is True
+    assert isinstance(model.features, PairResNet8) and model.motion
+    assert NSIDORA(out).motion  # the flight pairs its frames as for --motion
+    frames = DepthFrames(data)
+    now, before, motion = frames.image(5), frames.image(4), frames.motion(5)
+    with torch.no_grad():
+        want = model.eval()(to_tensor(now), to_tensor(before),
+                            torch.from_numpy(motion)[None])[0].numpy()
+    for backend in ("openvino", "onnx", "torch"):
+        fd = FrameDistances(model, ck["config"], backend)
+        got = fd.raw(now, before, motion)
+        tol = 0.05 * np.abs(want).max() if "bf16" in fd.backend else 1e-4
+        assert got.shape == (3, 14) and np.abs(got - want).max() <= tol
+    with pytest.raises(UsageError, match="--fine changes"):
+        train(_args(data, tmp_path / "x.pt", correlate=True, fine=True))
+    with pytest.raises(UsageError, match="its own optical flow"):
+        train(_args(data, tmp_path / "y.pt", model="two-stream", correlate=True))
 
 
 def test_a_fine_model_trains_is_scored_and_flies_the_papers_interface(tiny_set, tmp_path, capsys):

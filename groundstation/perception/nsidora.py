@@ -27,6 +27,16 @@ input channels. One frame cannot tell a wall filling the view at 0.3 m from one 
 (the floor line is out of view, textures come in any size); the growth of that wall between
 two frames, given how far the drone moved, can. The rest of the network is the paper's.
 
+``correlate=True`` is the third such variant (it takes the same inputs as ``motion``): the
+network is handed the correspondence between the two frames instead of two pictures to find
+it in (measured, the stacked frames' network learnt the picture and hardly the motion, round
+15). ResNet-8's stem and first block run on both frames with shared weights (20×32 cells of 8
+pixels); the cosine similarity of each cell of the current frame with the previous frame's
+cells up to ``REACH`` cells away in each direction (FlowNetC's correlation layer,
+Dosovitskiy et al. 2015) is stacked beside the current frame's own features and the motion
+planes, and the rest of ResNet-8 and the heads are the paper's. The growth of a face the drone closes
+on, and the sideways shift of what is near in a slide, are then read off one tensor.
+
 Two-stream (Kouris & Bouganis, IROS 2018, as we build it): an appearance stream (ResNet-8 on
 the current frame) and a motion stream (ResNet-8 on the dense optical flow from the previous
 frame to the current one, Farnebäck, as magnitude/angle/grey), their features concatenated
@@ -109,6 +119,49 @@ class ResNet8(nn.Module):
         return F.relu(self.out_bn(self.blocks(self.pre(x))))
 
 
+REACH = 3  # the correlation's reach in cells of 8 pixels: ±24 pixels
+
+
+def correlation(a: torch.Tensor, b: torch.Tensor, reach: int = REACH) -> torch.Tensor:
+    """B×C×H×W features of two frames → B×(2·reach+1)²×H×W: for each cell of ``a``, the
+    cosine similarity with ``b``'s cell displaced by (dy, dx), |dy|, |dx| ≤ reach, rows
+    dy-major; zero where the displaced cell is outside the picture. Each row displacement is
+    one batched matrix product of a's rows with b's, of which the band |dx| ≤ reach is kept
+    (several times faster to train than a product per displacement)."""
+    B, _, H, W = a.shape
+    k, wide = 2 * reach + 1, W + 2 * reach
+    a = F.normalize(a, dim=1).permute(0, 2, 3, 1)  # B×H×W×C
+    b = F.pad(F.normalize(b, dim=1), (reach,) * 4).permute(0, 2, 1, 3)  # B×(H+2r)×C×(W+2r)
+    bands = [(a @ b[:, dy:dy + H]).contiguous().as_strided((B, H, W, k),
+                                                           (H * W * wide, W * wide, wide + 1, 1))
+             for dy in range(k)]
+    return torch.stack(bands, 3).flatten(3).permute(0, 3, 1, 2)
+
+
+class PairResNet8(nn.Module):
+    """The correlation variant's features: ResNet-8's stem and first residual block shared
+    by the frame and the one before it (32×20×32 each); the current frame's, their
+    correlation (``correlation``) and the motion planes go on through ResNet-8's other two
+    blocks (128×5×8 out)."""
+
+    def __init__(self, width: int = 1, reach: int = REACH):
+        super().__init__()
+        c = 32 * width
+        self.reach = reach
+        self.pre = nn.Sequential(nn.Conv2d(3, c, 5, stride=2, padding=2, bias=False),
+                                 nn.MaxPool2d(3, stride=2, padding=1), ResidualBlock(c, c))
+        fused = c + (2 * reach + 1) ** 2 + len(MOTION)
+        self.blocks = nn.Sequential(ResidualBlock(fused, 2 * c), ResidualBlock(2 * c, 4 * c))
+        self.out_bn = nn.BatchNorm2d(4 * c)
+
+    def forward(self, x, previous, planes):
+        """``planes``: B×4×1×1, the scaled motion."""
+        now, before = self.pre(torch.cat([x, previous])).chunk(2)
+        fused = torch.cat([now, correlation(now, before, self.reach),
+                           planes.expand(-1, -1, *now.shape[2:]).to(now.dtype)], dim=1)
+        return F.relu(self.out_bn(self.blocks(fused)))
+
+
 class OrdinalBlock(nn.Module):
     """One window's K−1 independent binary classifiers (the paper's ordinal block)."""
 
@@ -138,7 +191,8 @@ class CoralBlock(nn.Module):
 
 class NSIDORNet(nn.Module):
     def __init__(self, K: int = 15, head: str = "ordinal", columns: bool = False,
-                 motion: bool = False, fine: bool = False, width: int = 1):
+                 motion: bool = False, fine: bool = False, width: int = 1,
+                 correlate: bool = False):
         super().__init__()
         if head not in ("ordinal", "coral"):
             raise ValueError("head must be ordinal or coral")
@@ -146,8 +200,15 @@ class NSIDORNet(nn.Module):
             raise ValueError("the column head reads the paper's 8 feature columns, not fine's 16")
         if width < 1:
             raise ValueError("width is a whole multiple of the paper's channels, 1 or more")
-        self.K, self.head, self.motion, self.fine = K, head, motion, fine
-        self.features = ResNet8(3 + 3 + len(MOTION) if motion else 3, fine, width)
+        if correlate and fine:
+            raise ValueError("the correlation variant keeps the paper's 128×5×8 features, "
+                             "not fine's")
+        self.K, self.head, self.fine, self.correlate = K, head, fine, correlate
+        self.motion = motion or correlate  # both take the previous frame and the motion
+        if correlate:
+            self.features = PairResNet8(width)
+        else:
+            self.features = ResNet8(3 + 3 + len(MOTION) if motion else 3, fine, width)
         block = OrdinalBlock if head == "ordinal" else CoralBlock
         cells = 128 * width * 5 * 4 * (4 if fine else 1)  # a window's share of the features
         self.heads = nn.ModuleList(block(cells, K - 1) for _ in WINDOWS)
@@ -160,9 +221,14 @@ class NSIDORNet(nn.Module):
         if self.motion:
             scale = motion.new_tensor(_MOTION_SCALE)
             shift = motion.new_tensor(_MOTION_SHIFT)
-            planes = (motion * scale + shift)[:, :, None, None].expand(-1, -1, *x.shape[2:])
-            x = torch.cat([x, previous, planes.to(x.dtype)], dim=1)
-        a = self.features(x)
+            planes = (motion * scale + shift)[:, :, None, None]
+        if self.correlate:
+            a = self.features(x, previous, planes)
+        elif self.motion:
+            planes = planes.expand(-1, -1, *x.shape[2:])
+            a = self.features(torch.cat([x, previous, planes.to(x.dtype)], dim=1))
+        else:
+            a = self.features(x)
         k = 2 if self.fine else 1  # feature columns per picture column
         windows = torch.stack([h(a[:, :, :, k * c0:k * c1].flatten(1))
                                for h, (c0, c1) in zip(self.heads, WINDOWS)], dim=1)
@@ -219,7 +285,8 @@ def build(config: dict) -> nn.Module:
         return TwoStreamNet()
     return NSIDORNet(int(config.get("K", 15)), config.get("head", "ordinal"),
                      bool(config.get("columns", False)), bool(config.get("motion", False)),
-                     bool(config.get("fine", False)), int(config.get("width", 1)))
+                     bool(config.get("fine", False)), int(config.get("width", 1)),
+                     bool(config.get("correlate", False)))
 
 
 def discretization_of(config: dict) -> Discretization:
@@ -252,7 +319,7 @@ class FrameDistances:
                  decoder: str | None = None):
         from . import runtime
         self.kind = config.get("model", "nsidora")
-        self.motion = bool(config.get("motion", False))
+        self.motion = bool(config.get("motion", False) or config.get("correlate", False))
         self.disc = discretization_of(config)
         self.decoder = decoder or ("coral" if config.get("head") == "coral" else "penalty")
         examples = (torch.zeros(1, 3, *INPUT_HW),) * (2 if self.kind == "two-stream" else 1)

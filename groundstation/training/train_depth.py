@@ -146,12 +146,19 @@ def train(args) -> dict:
                 ("--fine", args.fine, "fine", True, "changes NSIDOR-Net's own feature map; "
                  "the two-stream model has none"),
                 ("--width", width != 1, "width", width, "widens NSIDOR-Net; the two-stream "
-                 "model has its own streams"))
+                 "model has its own streams"),
+                ("--correlate", args.correlate, "correlate", True, "hands NSIDOR-Net the "
+                 "correlation of two frames; the two-stream model has its own optical flow"))
     for flag, asked, key, value, why in variants:
         if asked:
             if kind == "two-stream":
                 raise UsageError(f"{flag} {why}: leave it out")
             config[key] = value
+    if args.correlate:
+        config["motion"] = motion = True  # the same inputs: the previous frame, the motion
+        if args.fine:
+            raise UsageError("--correlate keeps the paper's 128×5×8 features, which --fine "
+                             "changes: leave out one of them")
     if args.fine and column_weight:
         raise UsageError("--fine changes NSIDOR-Net's feature map to 16 columns, which the "
                          "column head does not read: leave out --column-weight with it")
