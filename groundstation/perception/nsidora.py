@@ -34,8 +34,12 @@ it in (measured, the stacked frames' network learnt the picture and hardly the m
 pixels); the cosine similarity of each cell of the current frame with the previous frame's
 cells up to ``REACH`` cells away in each direction (FlowNetC's correlation layer,
 Dosovitskiy et al. 2015) is stacked beside the current frame's own features and the motion
-planes, and the rest of ResNet-8 and the heads are the paper's. The growth of a face the drone closes
-on, and the sideways shift of what is near in a slide, are then read off one tensor.
+planes, and the rest of ResNet-8 and the heads are the paper's. The growth of a face the
+drone closes on, and the sideways shift of what is near in a slide, are then read off one
+tensor. Measured (round 17): it uses the second frame while the drone moves and reads the
+safe area better than one frame; its danger F1 is no higher. In flight the stem runs on the
+previous frame again each time (caching it would halve the stem's cost; not worth it for a
+variant off by default).
 
 Two-stream (Kouris & Bouganis, IROS 2018, as we build it): an appearance stream (ResNet-8 on
 the current frame) and a motion stream (ResNet-8 on the dense optical flow from the previous
