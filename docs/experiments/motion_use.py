@@ -32,10 +32,14 @@ def main(model_path: str, sets: list[str]) -> None:
         hover = motion * np.array([0, 0, 0, 1], np.float32)
         seen = np.empty((len(frames), 3), np.float32)
         blind = np.empty_like(seen)
+        last = (None, None)  # (index, image): a flight's frames are in order
         for i in range(len(frames)):
             image = frames.image(i)
-            seen[i] = net(image, frames.image(frames.previous(i)), motion[i])
+            j = frames.previous(i)
+            before = last[1] if last[0] == j else frames.image(j)
+            seen[i] = net(image, before, motion[i])
             blind[i] = net(image, image, hover[i])
+            last = (i, image)
         speed = np.hypot(motion[:, 0], motion[:, 1])
         print(f"{data} ({len(frames)} frames; danger F1, decision RMSE m; with / without "
               f"the second frame):")

@@ -323,7 +323,9 @@ class FrameDistances:
                  decoder: str | None = None):
         from . import runtime
         self.kind = config.get("model", "nsidora")
-        self.motion = bool(config.get("motion", False) or config.get("correlate", False))
+        # the network knows whether it takes two frames (TwoStreamNet's ``motion`` is its
+        # motion stream, fed by the flow below)
+        self.motion = self.kind != "two-stream" and model.motion
         self.disc = discretization_of(config)
         self.decoder = decoder or ("coral" if config.get("head") == "coral" else "penalty")
         examples = (torch.zeros(1, 3, *INPUT_HW),) * (2 if self.kind == "two-stream" else 1)
